@@ -1,0 +1,44 @@
+"""``soonav <command>``: each command module registers its own sub-parser."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from soonav import __version__
+from soonav.errors import SoonavError
+
+#: Modules with ``register(subparsers)``; each sets ``func(args) -> int`` on its parsers.
+COMMAND_MODULES = (
+    "soonav.evaluation.command",
+    "soonav.data_command",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every command registered."""
+    parser = argparse.ArgumentParser(prog="soonav", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"soonav {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run a command; user errors print one line and exit with code 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except SoonavError as exc:
+        print(f"soonav: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("soonav: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
