@@ -19,7 +19,13 @@ from soonav.errors import DataError
 from soonav.io import read_json, write_json
 
 CORNERS = ("left_top", "right_top", "right_bottom", "left_bottom")
-DUET_KEYS = {"attributes": "attr", "relations": "relation", "region": "region", "nearby_region": "nb_region", "full": "full"}
+DUET_KEYS = {
+    "attributes": "attr",
+    "relations": "relation",
+    "region": "region",
+    "nearby_region": "nb_region",
+    "full": "full",
+}
 
 
 def _angle(value: object, file: str, item: object, field: str) -> tuple[float, float]:

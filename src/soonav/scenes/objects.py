@@ -60,13 +60,17 @@ def parse_object_file(data: object, file: str) -> dict[str, dict[str, ObjectView
             if not views or not boxes:
                 continue  # annotated but not visible: skip, as the SPEC says
             if len(views) != len(boxes):
-                raise DataError(f"{len(views)} views but {len(boxes)} boxes", file=file, item=f"{vp}/{obj_id}", field="bbox2d")
+                raise DataError(
+                    f"{len(views)} views but {len(boxes)} boxes", file=file, item=f"{vp}/{obj_id}", field="bbox2d"
+                )
             if any(not (0 <= int(v) < NUM_VIEWS) for v in views):
                 raise DataError("view index outside 0..35", file=file, item=f"{vp}/{obj_id}", field="visible_pos")
             try:
                 box_t = tuple(tuple(float(x) for x in b) for b in boxes)
             except (TypeError, ValueError):
-                raise DataError("expected [x, y, w, h] numbers", file=file, item=f"{vp}/{obj_id}", field="bbox2d") from None
+                raise DataError(
+                    "expected [x, y, w, h] numbers", file=file, item=f"{vp}/{obj_id}", field="bbox2d"
+                ) from None
             if any(len(b) != 4 for b in box_t):
                 raise DataError("expected [x, y, w, h]", file=file, item=f"{vp}/{obj_id}", field="bbox2d")
             parsed[str(obj_id)] = ObjectView(

@@ -1,0 +1,71 @@
+"""Score submission files against FAO annotation files (what ``soonav eval`` runs)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from soonav.datasets.fao import read_fao
+from soonav.errors import DataError
+from soonav.evaluation.metrics import aggregate, score_dict, score_soon
+from soonav.evaluation.submission import read_submission, validate_submission
+from soonav.scenes.mp3d import GraphStore
+
+
+def evaluate_files(
+    annotations: Sequence[str | os.PathLike],
+    submissions: Sequence[str | os.PathLike],
+    graphs: GraphStore,
+    strict: bool = False,
+) -> dict[str, dict]:
+    """Per annotation file: aggregate metrics, validation warnings and per-episode scores.
+
+    Either one submission per annotation file (paired in order) or a single submission
+    covering all of them (its instr_ids must be unique across the files).
+    """
+    if len(submissions) not in (1, len(annotations)):
+        raise DataError(f"give one submission, or one per annotation file ({len(annotations)})")
+    shared = len(submissions) == 1 and len(annotations) > 1
+    item_lists = {str(a): read_fao(a) for a in annotations}
+    subs = [read_submission(s) for s in submissions]
+    if shared:
+        known = {it.instr_id for items in item_lists.values() for it in items}
+        unknown = (
+            [e.get("instr_id") for e in subs[0] if isinstance(e, dict) and e.get("instr_id") not in known]
+            if isinstance(subs[0], list)
+            else []
+        )
+        if unknown:
+            raise DataError(
+                f"unknown instr_id {unknown[0]} (in none of the annotation files)",
+                file=str(submissions[0]),
+                field="instr_id",
+            )
+    results = {}
+    for k, (name, items) in enumerate(item_lists.items()):
+        for it in items:
+            graphs.get(it.scan)  # a scan missing from the connectivity folder fails here, named
+        sub_file = submissions[0 if shared else k]
+        checked = validate_submission(
+            subs[0 if shared else k], items, graphs, strict=strict, file=str(sub_file), allow_unknown=shared
+        )
+        scores = score_soon(graphs, items, checked.trajectories)
+        results[name] = {
+            "annotations": name,
+            "submission": str(sub_file),
+            "metrics": aggregate(scores),
+            "warnings": checked.warnings,
+            "disconnected_hops": checked.disconnected_hops,
+            "missing_items": checked.missing_items,
+            "episodes": [score_dict(s) for s in scores],
+        }
+    return results
+
+
+def default_connectivity(annotation: str | os.PathLike, data_root: Path) -> Path:
+    """A generated benchmark's own ``connectivity/`` (beside ``FAO/``), else the real MP3D one."""
+    beside = Path(annotation).resolve().parent.parent / "connectivity"
+    if beside.is_dir():
+        return beside
+    return data_root / "mp3d" / "connectivity"

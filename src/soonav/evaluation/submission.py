@@ -1,0 +1,205 @@
+"""The EvalAI submission format: read, write and validate against FAO annotations.
+
+``[{"instr_id": int, "trajectory": [{"path": [[vp, heading, elevation], ...],
+"obj_heading": [h_norm], "obj_elevation": [e_norm]}, ...one per start point]}]``
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+from soonav.datasets.episode import FaoItem
+from soonav.errors import DataError
+from soonav.evaluation.trajectory import Trajectory
+from soonav.io import read_json, write_json
+from soonav.scenes.graph import NavGraph
+
+MAX_LISTED_ERRORS = 20
+
+
+class SubmissionError(DataError):
+    """A submission that fails validation; ``errors`` lists every problem found."""
+
+    def __init__(self, file: str, errors: list[str]):
+        self.errors = errors
+        shown = "\n  ".join(errors[:MAX_LISTED_ERRORS])
+        more = f"\n  ... and {len(errors) - MAX_LISTED_ERRORS} more" if len(errors) > MAX_LISTED_ERRORS else ""
+        super().__init__(f"{len(errors)} problem(s) in the submission:\n  {shown}{more}", file=file)
+
+
+@dataclass
+class ValidatedSubmission:
+    """Trajectories grouped by instr_id, plus what validation counted without failing."""
+
+    trajectories: dict[int | str, list[Trajectory]]
+    disconnected_hops: int = 0
+    missing_items: list[int | str] = field(default_factory=list)
+    missing_episodes: int = 0
+    warnings: list[str] = field(default_factory=list)
+
+
+def submission_json(trajectories: Iterable[Trajectory]) -> list[dict]:
+    """Group trajectories by item (in start order) into the EvalAI layout.
+
+    Per-step headings are not part of a Trajectory; the path holds ``[vp, 0.0, 0.0]``
+    (the evaluator reads only the viewpoints).
+    """
+    grouped: dict[int | str, list[Trajectory]] = defaultdict(list)
+    for traj in trajectories:
+        grouped[traj.item_id].append(traj)
+    out = []
+    for item_id, trajs in grouped.items():
+        trajs.sort(key=lambda t: t.start_index)
+        out.append(
+            {
+                "instr_id": item_id,
+                "trajectory": [
+                    {
+                        "path": [[vp, 0.0, 0.0] for vp in t.path],
+                        "obj_heading": [float(t.obj_heading)],
+                        "obj_elevation": [float(t.obj_elevation)],
+                    }
+                    for t in trajs
+                ],
+            }
+        )
+    return out
+
+
+def write_submission(trajectories: Iterable[Trajectory], path: str | os.PathLike) -> None:
+    """Write an EvalAI submission atomically."""
+    write_json(path, submission_json(trajectories))
+
+
+def _number(value: object) -> float | None:
+    if isinstance(value, list) and len(value) == 1:
+        value = value[0]
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def parse_submission(data: object, file: str = "<memory>") -> dict[int | str, list[dict]]:
+    """Check the JSON shape and return ``{instr_id: [raw trajectory, ...]}`` (duplicates are errors)."""
+    if not isinstance(data, list):
+        raise DataError("expected a JSON list of {instr_id, trajectory}", file=file)
+    errors, out = [], {}
+    for k, entry in enumerate(data):
+        if not isinstance(entry, dict) or "instr_id" not in entry:
+            errors.append(f"entry {k}: missing field 'instr_id'")
+            continue
+        iid = entry["instr_id"]
+        if iid in out:
+            errors.append(f"instr_id {iid}: duplicate instr_id")
+            continue
+        trajs = entry.get("trajectory")
+        if not isinstance(trajs, list):
+            errors.append(f"instr_id {iid}: field 'trajectory' must be a list")
+            continue
+        out[iid] = trajs
+    if errors:
+        raise SubmissionError(file, errors)
+    return out
+
+
+def _trajectory(raw: object, iid: int | str, t: int, errors: list[str]) -> Trajectory | None:
+    where = f"instr_id {iid}, trajectory {t}"
+    if not isinstance(raw, dict) or not isinstance(raw.get("path"), list) or not raw["path"]:
+        errors.append(f"{where}: field 'path' must be a non-empty list")
+        return None
+    path = []
+    for step in raw["path"]:
+        vp = step[0] if isinstance(step, list | tuple) and step else step
+        if not isinstance(vp, str):
+            errors.append(f"{where}: field 'path' holds a step that is not [viewpoint, heading, elevation]")
+            return None
+        path.append(vp)
+    heading, elevation = _number(raw.get("obj_heading")), _number(raw.get("obj_elevation"))
+    if heading is None:
+        errors.append(f"{where}: field 'obj_heading' missing or not a finite number")
+    if elevation is None:
+        errors.append(f"{where}: field 'obj_elevation' missing or not a finite number")
+    if heading is None or elevation is None:
+        return None
+    return Trajectory(iid, tuple(path), heading, elevation)
+
+
+def validate_submission(
+    data: object,
+    items: Sequence[FaoItem],
+    graphs: Mapping[str, NavGraph] | object,
+    strict: bool = False,
+    file: str = "<memory>",
+    allow_unknown: bool = False,
+) -> ValidatedSubmission:
+    """Validate a parsed submission against annotation items; raise SubmissionError listing every problem.
+
+    Disconnected consecutive viewpoints are errors under ``strict`` and counted warnings
+    otherwise (the official evaluator ignores them). Items or start points the submission
+    leaves out are reported, and scored as failures by the metrics. ``allow_unknown`` skips
+    instr_ids that are not among ``items`` (used when one submission covers several files).
+    """
+    raw = parse_submission(data, file)
+    by_id = {it.instr_id: it for it in items}
+    errors: list[str] = []
+    result = ValidatedSubmission(trajectories={})
+    for iid, trajs in raw.items():
+        item = by_id.get(iid)
+        if item is None:
+            if not allow_unknown:
+                errors.append(f"instr_id {iid}: unknown instr_id (not in the annotations)")
+            continue
+        graph = graphs[item.scan]  # type: ignore[index]
+        if len(trajs) > len(item.paths):
+            errors.append(f"instr_id {iid}: {len(trajs)} trajectories for {len(item.paths)} start points")
+        remaining = list(item.starts)
+        parsed = []
+        for t, raw_traj in enumerate(trajs):
+            traj = _trajectory(raw_traj, iid, t, errors)
+            if traj is None:
+                continue
+            where = f"instr_id {iid}, trajectory {t}"
+            unknown = [vp for vp in traj.path if vp not in graph]
+            if unknown:
+                errors.append(f"{where}: field 'path': viewpoint {unknown[0]} is not in scan {item.scan}")
+                continue
+            if traj.start not in item.starts:
+                errors.append(f"{where}: field 'path': start {traj.start} is not one of the item's start points")
+                continue
+            if traj.start in remaining:
+                k = remaining.index(traj.start)
+                remaining[k] = None  # type: ignore[call-overload]
+                traj = Trajectory(iid, traj.path, traj.obj_heading, traj.obj_elevation, start_index=k)
+            for a, b in zip(traj.path[:-1], traj.path[1:], strict=False):
+                if a != b and not graph.is_edge(a, b):
+                    if strict:
+                        errors.append(f"{where}: field 'path': {a} -> {b} is not an edge")
+                    result.disconnected_hops += 1
+            parsed.append(traj)
+        result.trajectories[iid] = parsed
+        result.missing_episodes += max(0, len(item.paths) - len(trajs))
+    for item in items:
+        if item.instr_id not in raw:
+            result.missing_items.append(item.instr_id)
+            result.missing_episodes += len(item.paths)
+    if errors:
+        raise SubmissionError(file, errors)
+    if result.disconnected_hops:
+        result.warnings.append(
+            f"{result.disconnected_hops} consecutive viewpoint pair(s) are not edges (ignored, as the official evaluator does)"
+        )
+    if result.missing_episodes:
+        result.warnings.append(
+            f"{result.missing_episodes} episode(s) missing ({len(result.missing_items)} whole item(s)): counted as failures"
+        )
+    return result
+
+
+def read_submission(path: str | os.PathLike) -> object:
+    """Parse a submission file (shape checked by :func:`validate_submission`)."""
+    return read_json(path)
