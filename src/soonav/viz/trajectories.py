@@ -68,7 +68,9 @@ def plot_episode(
             ax.scatter(*pos[start, :2], marker="o", s=90, color="tab:green", zorder=5, label="start")
         tl = [t for t in targets if levels[t] == level]
         if tl:
-            ax.scatter(pos[tl, 0], pos[tl, 1], marker="*", s=160, color="gold", edgecolor="k", zorder=6, label="targets")
+            ax.scatter(
+                pos[tl, 0], pos[tl, 1], marker="*", s=160, color="gold", edgecolor="k", zorder=6, label="targets"
+            )
         ax.set_title(f"floor {level}")
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)")
