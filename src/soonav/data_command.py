@@ -6,7 +6,7 @@ import argparse
 import importlib
 
 #: Modules with ``register(data_subparsers)``.
-DATA_COMMAND_MODULES = ("soonav.data_check", "soonav.datasets.command")
+DATA_COMMAND_MODULES = ("soonav.data_check", "soonav.datasets.command", "soonav.synth.command")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
