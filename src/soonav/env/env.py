@@ -1,0 +1,398 @@
+"""The batched SOON environment: ``reset(episodes)`` and ``step(actions)`` over many agents.
+
+Works the same for SOON, R2R and REVERIE episodes: an episode's targets are its target
+viewpoints (its path's end when it has none). Actions are node indices of the agent's scan
+graph (``NavGraph`` order) or ``STOP`` (-1): a neighbour is one hop; any other node the
+agent has observed (visited, or seen as a candidate) is reached along the shortest path
+through its explored graph, every hop recorded (GBE's graph action space).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from soonav.datasets.episode import Episode
+from soonav.env.tables import SceneTables
+from soonav.errors import DataError
+from soonav.evaluation.trajectory import Trajectory
+from soonav.features.base import ViewFeatures
+from soonav.scenes.geometry import NUM_VIEWS, wrap_angle
+from soonav.scenes.graph import NavGraph
+
+STOP = -1
+#: Hop counter value of a node never visited / never observed.
+UNSEEN = np.iinfo(np.int64).max
+#: Default object direction (normalised units: h/2pi, (e+pi)/2pi): heading 0, elevation 0.
+DEFAULT_DIRECTION = (0.0, 0.5)
+
+
+class GraphSource(Protocol):
+    """Anything with ``get(scan) -> NavGraph`` (a GraphStore, or a dict-like wrapper)."""
+
+    def get(self, scan: str) -> NavGraph: ...
+
+
+@dataclass
+class EnvConfig:
+    """Environment settings.
+
+    Reward, per agent and decision: the decrease of the shortest-path distance to the
+    nearest target viewpoint (``d_before - d_after``, 0 when the targets are unreachable);
+    on STOP, additionally ``success_reward`` if the agent stands within
+    ``success_distance`` metres (shortest path) of the nearest target, else
+    ``failure_reward``. Truncation (``max_steps`` decisions without STOP) adds no bonus.
+    """
+
+    max_steps: int = 30
+    success_distance: float = 3.0
+    success_reward: float = 2.0
+    failure_reward: float = -2.0
+    angle_repeat: int = 32  # angle encoding [sin h, cos h, sin e, cos e] tiled: 4 * angle_repeat channels
+    pano: bool = True  # gather the [B, 36, D] panoramas into observations (off for agents that do not use them)
+
+    @property
+    def angle_dim(self) -> int:
+        """Channels of the angle encoding."""
+        return 4 * self.angle_repeat
+
+
+@dataclass
+class Observation:
+    """Batched, padded observations (B agents, K = most candidates in the batch).
+
+    Candidate arrays are padded with ``cand_node == -1`` / ``cand_mask == False``; angles are
+    radians, ``cand_heading`` relative to the agent's heading (that of its last move).
+    """
+
+    episodes: list[Episode]
+    node: np.ndarray  # [B] int64, NavGraph index
+    viewpoint: list[str]
+    pano: np.ndarray  # [B, 36, D] float32 (shape [B, 0, D] when EnvConfig.pano is False)
+    cand_node: np.ndarray  # [B, K] int64
+    cand_mask: np.ndarray  # [B, K] bool
+    cand_view: np.ndarray  # [B, K] int64 (-1 padding)
+    cand_heading: np.ndarray  # [B, K] float32
+    cand_elevation: np.ndarray  # [B, K] float32
+    cand_distance: np.ndarray  # [B, K] float32
+    cand_feature: np.ndarray  # [B, K, D + A] float32
+    position: np.ndarray  # [B, 3] float64
+    heading: np.ndarray  # [B] float64, absolute
+    steps: np.ndarray  # [B] int64, decisions taken
+    done: np.ndarray  # [B] bool
+
+    def __len__(self) -> int:
+        return len(self.episodes)
+
+
+def angle_encoding(heading: np.ndarray, elevation: np.ndarray, repeat: int) -> np.ndarray:
+    """``[..., 4 * repeat]``: ``[sin h, cos h, sin e, cos e]`` tiled ``repeat`` times (float32)."""
+    base = np.stack([np.sin(heading), np.cos(heading), np.sin(elevation), np.cos(elevation)], axis=-1)
+    return np.tile(base.astype(np.float32), (1,) * (base.ndim - 1) + (repeat,))
+
+
+class SoonEnv:
+    """Batched navigation over house graphs with precomputed candidate tables and features."""
+
+    def __init__(self, graphs: GraphSource, features: ViewFeatures, config: EnvConfig | None = None):
+        self.graphs = graphs
+        self.features = features
+        self.config = config or EnvConfig()
+        self.tables = SceneTables(features)
+        self.episodes: list[Episode] = []
+
+    # --- setup ----------------------------------------------------------------------------
+    def preload(self, scans: Sequence[str]) -> None:
+        """Build the tables and features of these scans now (else on first reset that needs them)."""
+        self.tables.add(self.graphs.get(s) for s in scans)
+
+    def _targets(self, ep: Episode, graph: NavGraph) -> list[int]:
+        names = ep.target_viewpoints or frozenset({ep.goal})
+        nodes = sorted(graph.index[v] for v in names if v in graph.index)
+        if not nodes:
+            raise DataError(f"no target viewpoint is in scan {ep.scan}", item=ep.episode_id, field="targets")
+        return nodes
+
+    def reset(self, episodes: Sequence[Episode]) -> Observation:
+        """Start a batch of episodes; returns the first observation."""
+        if not episodes:
+            raise ValueError("reset needs at least one episode")
+        self.episodes = list(episodes)
+        graphs = [self.graphs.get(ep.scan) for ep in self.episodes]
+        self.tables.add(graphs)
+        b = len(self.episodes)
+        self._graph = graphs
+        self._size = np.array([len(g) for g in graphs], dtype=np.int64)
+        width = int(self._size.max()) + 1  # the last column is a sink for -1 padding
+        self._offset = np.array([self.tables.offsets[g.scan] for g in graphs], dtype=np.int64)
+        self._node = np.array([g.idx(ep.start) for g, ep in zip(graphs, self.episodes)], dtype=np.int64)
+        self._heading = np.array([ep.heading for ep in self.episodes], dtype=np.float64)
+        self._steps = np.zeros(b, dtype=np.int64)
+        self._hops = np.zeros(b, dtype=np.int64)
+        self._terminated = np.zeros(b, dtype=bool)
+        self._truncated = np.zeros(b, dtype=bool)
+        self._direction = np.tile(np.array(DEFAULT_DIRECTION), (b, 1))
+        self._to_target = np.full((b, width), np.inf)
+        self._nearest = np.zeros((b, width), dtype=np.int64)
+        self._is_target = np.zeros((b, width), dtype=bool)
+        for i, (g, ep) in enumerate(zip(graphs, self.episodes)):
+            targets = self._targets(ep, g)
+            d = g.dist[:, targets]
+            arg = d.argmin(axis=1)
+            self._to_target[i, : len(g)] = d[np.arange(len(g)), arg]
+            self._nearest[i, : len(g)] = np.asarray(targets)[arg]
+            self._is_target[i, targets] = True
+        self._visit_hop = np.full((b, width), UNSEEN, dtype=np.int64)
+        self._seen_hop = np.full((b, width), UNSEEN, dtype=np.int64)
+        self._paths = [[ep.start] for ep in self.episodes]
+        self._vps = [g.viewpoints for g in graphs]
+        self._mark(np.arange(b), self._node, self._hops)
+        return self._observe()
+
+    # --- exploration state ----------------------------------------------------------------
+    def _mark(self, rows: np.ndarray, node: np.ndarray, hop: np.ndarray) -> None:
+        """Agents ``rows`` stand on ``node`` at hop ``hop`` (repeats allowed): visit it, observe its neighbours."""
+        np.minimum.at(self._visit_hop, (rows, node), hop)
+        cols = np.concatenate([node[:, None], self.tables.nbr[self._offset[rows] + node]], axis=1)
+        np.minimum.at(self._seen_hop, (np.broadcast_to(rows[:, None], cols.shape), cols), hop[:, None])
+        self._seen_hop[rows, -1] = UNSEEN  # the sink column behind -1 padding
+
+    def visited(self, b: int) -> np.ndarray:
+        """Bool mask ``[N]`` of the nodes agent ``b`` has stood on."""
+        return self._visit_hop[b, : self._size[b]] < UNSEEN
+
+    def observed(self, b: int) -> np.ndarray:
+        """Bool mask ``[N]`` of the nodes agent ``b`` has visited or seen as a candidate."""
+        return self._seen_hop[b, : self._size[b]] < UNSEEN
+
+    def observed_nodes(self, b: int) -> np.ndarray:
+        """Observed node indices in the order they were first observed (ties by index)."""
+        hop = self._seen_hop[b, : self._size[b]]
+        nodes = np.flatnonzero(hop < UNSEEN)
+        return nodes[np.argsort(hop[nodes], kind="stable")]
+
+    def frontier(self, b: int) -> np.ndarray:
+        """Observed but unvisited node indices, in the order first observed."""
+        nodes = self.observed_nodes(b)
+        return nodes[self._visit_hop[b, nodes] == UNSEEN]
+
+    def graph(self, b: int) -> NavGraph:
+        """Agent ``b``'s scan graph."""
+        return self._graph[b]
+
+    @property
+    def batch_size(self) -> int:
+        """Agents in the current batch."""
+        return len(self.episodes)
+
+    @property
+    def done(self) -> np.ndarray:
+        """Agents that stopped or ran out of steps ``[B]``."""
+        return self._terminated | self._truncated
+
+    @property
+    def node(self) -> np.ndarray:
+        """Current node index per agent ``[B]`` (a copy)."""
+        return self._node.copy()
+
+    # --- moving ---------------------------------------------------------------------------
+    def _explored_path(self, b: int, target: int) -> list[int]:
+        """Shortest path from the agent's node to ``target`` through its explored graph.
+
+        The explored graph holds the edges with a visited end. The scan's own shortest path is
+        used when all its edges are explored (it is then also the shortest explored path);
+        otherwise Dijkstra runs over the explored edges (ties broken by node index).
+        """
+        g, start = self._graph[b], int(self._node[b])
+        path = g.path_indices(start, target)
+        row = self._visit_hop[b]
+        if (np.minimum(row[path[:-1]], row[path[1:]]) < UNSEEN).all():
+            return path
+        visited = (row < UNSEEN).tolist()
+        adj = self.tables.adjacency_lists(g.scan)
+        best = {start: 0.0}
+        prev: dict[int, int] = {}
+        heap = [(0.0, start)]
+        done: set[int] = set()
+        while heap:
+            d, u = heapq.heappop(heap)
+            if u in done:
+                continue
+            done.add(u)
+            if u == target:
+                break
+            vu = visited[u]
+            for v, w in adj[u]:
+                if vu or visited[v]:
+                    nd = d + w
+                    if nd < best.get(v, math.inf) - 1e-9:
+                        best[v], prev[v] = nd, u
+                        heapq.heappush(heap, (nd, v))
+        if target not in done:  # pragma: no cover - observed nodes are always reachable
+            raise ValueError(f"agent {b}: node {target} is not reachable through the explored graph")
+        path = [target]
+        while path[-1] != start:
+            path.append(prev[path[-1]])
+        return path[::-1]
+
+    def _check(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Validate actions; returns (one-hop mask, graph-move mask)."""
+        bad = active & ((actions < STOP) | (actions >= self._size))
+        if bad.any():
+            b = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"agent {b}: action {int(actions[b])} is not STOP (-1) or a node of its scan ({self._size[b]} nodes)"
+            )
+        move = active & (actions >= 0)
+        gnode = self._offset + self._node
+        adjacent = move & (self.tables.nbr[gnode] == actions[:, None]).any(axis=1)
+        far = move & ~adjacent
+        if far.any():
+            rows = np.flatnonzero(far)
+            ok = (self._seen_hop[rows, actions[rows]] < UNSEEN) & (actions[rows] != self._node[rows])
+            if not ok.all():
+                b = int(rows[np.flatnonzero(~ok)[0]])
+                why = (
+                    "is the current node (use -1 to stop)"
+                    if actions[b] == self._node[b]
+                    else "is neither a neighbour nor observed"
+                )
+                raise ValueError(f"agent {b}: node {int(actions[b])} {why}")
+        return adjacent, far
+
+    def _walk(self, actions: np.ndarray, adjacent: np.ndarray, far: np.ndarray) -> None:
+        """Execute all moves in one vectorised pass: every hop (agent, source, destination,
+        hop number) of one-hop agents and of graph moves (paths through the explored graph)."""
+        one = np.flatnonzero(adjacent)
+        far_rows: list[int] = []
+        far_dest: list[int] = []
+        for r in np.flatnonzero(far).tolist():
+            path = self._explored_path(r, int(actions[r]))
+            far_rows.extend([r] * (len(path) - 1))
+            far_dest.extend(path[1:])
+        row = np.concatenate([one, np.asarray(far_rows, dtype=np.int64)])
+        if not row.size:
+            return
+        dst = np.concatenate([actions[one], np.asarray(far_dest, dtype=np.int64)])
+        order = np.argsort(row, kind="stable")  # per agent, hops in walking order
+        row, dst = row[order], dst[order]
+        first = np.r_[True, row[1:] != row[:-1]]
+        last = np.r_[row[1:] != row[:-1], True]
+        start_idx = np.flatnonzero(first)
+        rank = np.arange(len(row)) - np.repeat(start_idx, np.diff(np.r_[start_idx, len(row)]))
+        src = np.where(first, self._node[row], np.r_[0, dst[:-1]])
+        gsrc = self._offset[row] + src
+        k = np.argmax(self.tables.nbr[gsrc] == dst[:, None], axis=1)
+        hop = self._hops[row] + rank + 1
+        ends = row[last]
+        self._heading[ends] = self.tables.heading[gsrc[last], k[last]]
+        self._node[ends] = dst[last]
+        self._hops[ends] = hop[last]
+        self._mark(row, dst, hop)
+        paths, vps = self._paths, self._vps
+        for r, d in zip(row.tolist(), dst.tolist()):
+            paths[r].append(vps[r][d])
+
+    def step(
+        self, actions: np.ndarray | Sequence[int], obj_direction: np.ndarray | None = None
+    ) -> tuple[Observation, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Apply one decision per agent; actions of finished agents are ignored.
+
+        Returns ``(obs, reward [B], terminated [B], truncated [B], info)``. ``terminated``
+        (stopped) and ``truncated`` (``max_steps`` decisions without stopping) stay True once
+        set; ``info["ended"]`` marks the agents that finished at this step,
+        ``info["distance"]`` is each agent's distance to its nearest target after the step and
+        ``info["hops"]`` the edges it walked. ``obj_direction`` ``[B, 2]`` (normalised heading,
+        elevation) is remembered for every active agent; the last one given is the
+        trajectory's object direction.
+        """
+        b = len(self.episodes)
+        actions = np.asarray(actions, dtype=np.int64).reshape(-1)
+        if actions.shape[0] != b:
+            raise ValueError(f"expected {b} actions, got {actions.shape[0]}")
+        active = ~self.done
+        adjacent, far = self._check(actions, active)
+        if obj_direction is not None:
+            direction = np.asarray(obj_direction, dtype=np.float64).reshape(b, 2)
+            self._direction[active] = direction[active]
+        rows = np.arange(b)
+        before = self._to_target[rows, self._node]
+        hops_before = self._hops.copy()
+        self._walk(actions, adjacent, far)
+        after = self._to_target[rows, self._node]
+        progress = np.where(np.isfinite(before) & np.isfinite(after), before - after, 0.0)
+        reward = np.where(active, progress, 0.0)
+        stop = active & (actions == STOP)
+        success = after <= self.config.success_distance
+        reward += np.where(stop, np.where(success, self.config.success_reward, self.config.failure_reward), 0.0)
+        self._steps[active] += 1
+        self._terminated |= stop
+        self._truncated |= active & ~stop & (self._steps >= self.config.max_steps)
+        info = {"ended": active & self.done, "distance": after, "hops": self._hops - hops_before}
+        return self._observe(), reward, self._terminated.copy(), self._truncated.copy(), info
+
+    # --- observing ------------------------------------------------------------------------
+    def _observe(self) -> Observation:
+        t, cfg = self.tables, self.config
+        gnode = self._offset + self._node
+        b = len(gnode)
+        k = max(int(t.deg[gnode].max(initial=0)), 1)
+        cand_node = t.nbr[gnode, :k]
+        mask = cand_node >= 0
+        cand_view = t.view[gnode, :k]
+        rel_heading = wrap_angle(t.heading[gnode, :k] - self._heading[:, None]).astype(np.float32)
+        rel_heading[~mask] = 0.0
+        elevation = t.elevation[gnode, :k]
+        base = np.stack([np.sin(rel_heading), np.cos(rel_heading), np.sin(elevation), np.cos(elevation)], axis=-1)
+        base *= mask[:, :, None]
+        if cfg.pano:
+            # candidate view features are rows of the panoramas just gathered (hot in cache)
+            pano = np.take(t.feat, gnode, axis=0)
+            rows = np.arange(b)[:, None] * NUM_VIEWS + np.maximum(cand_view, 0)
+            views = np.take(pano.reshape(-1, t.dim), rows, axis=0)
+            views[~mask] = 0.0
+        else:
+            pano = np.zeros((b, 0, t.dim), dtype=np.float32)
+            rows = np.where(mask, gnode[:, None] * NUM_VIEWS + cand_view, len(t.flat) - 1)  # padding: the zero row
+            views = np.take(t.flat, rows, axis=0)
+        feature = np.concatenate([views, np.tile(base, (1, 1, cfg.angle_repeat))], axis=2)
+        return Observation(
+            episodes=self.episodes,
+            node=self._node.copy(),
+            viewpoint=[p[-1] for p in self._paths],
+            pano=pano,
+            cand_node=cand_node,
+            cand_mask=mask,
+            cand_view=cand_view,
+            cand_heading=rel_heading,
+            cand_elevation=elevation,
+            cand_distance=t.distance[gnode, :k],
+            cand_feature=feature,
+            position=t.position[gnode],
+            heading=self._heading.copy(),
+            steps=self._steps.copy(),
+            done=self.done,
+        )
+
+    # --- results --------------------------------------------------------------------------
+    def trajectories(self) -> list[Trajectory]:
+        """What each agent did so far: every viewpoint (start first) and its object direction."""
+        return [
+            Trajectory(
+                item_id=ep.item_id,
+                path=tuple(path),
+                obj_heading=float(d[0]),
+                obj_elevation=float(d[1]),
+                start_index=ep.start_index,
+            )
+            for ep, path, d in zip(self.episodes, self._paths, self._direction)
+        ]
+
+    def distance_to_target(self) -> np.ndarray:
+        """Shortest-path distance from each agent's node to its nearest target ``[B]``."""
+        return self._to_target[np.arange(len(self.episodes)), self._node]

@@ -1,0 +1,110 @@
+"""Precomputed per-scan candidate tables and stacked features, concatenated over scans.
+
+Every node of every loaded scan has a global row; per row: its neighbours (local indices,
+-1 padding), the view each neighbour appears in, its absolute heading and elevation, the
+edge length, and the node's ``[36, D]`` panorama features. The environment gathers a batch's
+observation from these arrays with a handful of vectorised indexing operations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from soonav.features.base import ViewFeatures, scan_array
+from soonav.scenes import geometry
+from soonav.scenes.graph import NavGraph
+
+
+def candidate_table(graph: NavGraph) -> dict[str, np.ndarray]:
+    """One scan's padded candidate table: ``nbr, view, heading, elevation, distance [N, K]``, ``deg [N]``."""
+    adj = graph.adjacency
+    n = len(graph)
+    deg = np.diff(adj.indptr).astype(np.int64)
+    k = max(int(deg.max(initial=0)), 1)
+    nbr = np.full((n, k), -1, dtype=np.int64)
+    dist = np.zeros((n, k), dtype=np.float32)
+    rows = np.repeat(np.arange(n), deg)
+    cols = np.arange(adj.nnz) - np.repeat(adj.indptr[:-1], deg)
+    nbr[rows, cols] = adj.indices
+    dist[rows, cols] = adj.data
+    heading = np.zeros((n, k), dtype=np.float32)
+    elevation = np.zeros((n, k), dtype=np.float32)
+    view = np.full((n, k), -1, dtype=np.int64)
+    if adj.nnz:
+        h, e = geometry.heading_elevation(graph.positions[adj.indices] - graph.positions[rows])
+        heading[rows, cols], elevation[rows, cols] = h, e
+        view[rows, cols] = geometry.view_index(h, e)
+    return {"nbr": nbr, "view": view, "heading": heading, "elevation": elevation, "distance": dist, "deg": deg}
+
+
+class SceneTables:
+    """Candidate tables and features of every scan loaded so far, in global rows."""
+
+    def __init__(self, features: ViewFeatures):
+        self.features = features
+        self.dim = int(features.dim)
+        self.offsets: dict[str, int] = {}
+        self.graphs: dict[str, NavGraph] = {}
+        self._adjacency_lists: dict[str, list[list[tuple[int, float]]]] = {}
+        self.total = 0
+        self.width = 1
+        self.nbr = np.full((0, 1), -1, dtype=np.int64)
+        self.view = np.full((0, 1), -1, dtype=np.int64)
+        self.heading = np.zeros((0, 1), dtype=np.float32)
+        self.elevation = np.zeros((0, 1), dtype=np.float32)
+        self.distance = np.zeros((0, 1), dtype=np.float32)
+        self.deg = np.zeros(0, dtype=np.int64)
+        self.position = np.zeros((0, 3), dtype=np.float64)
+        # view features flattened to rows (node * 36 + view) plus a trailing zero row, which
+        # padded candidates (view -1) gather; ``feat`` is the [N, 36, D] view of the same memory
+        self.flat = np.zeros((1, self.dim), dtype=np.float32)
+        self.feat = self.flat[:0].reshape(0, geometry.NUM_VIEWS, self.dim)
+
+    def __contains__(self, scan: object) -> bool:
+        return scan in self.offsets
+
+    def adjacency_lists(self, scan: str) -> list[list[tuple[int, float]]]:
+        """Per node of a loaded scan: ``[(neighbour, edge length), ...]`` as Python lists (for searches)."""
+        lists = self._adjacency_lists.get(scan)
+        if lists is None:
+            adj = self.graphs[scan].adjacency
+            ind, data, ptr = adj.indices.tolist(), adj.data.tolist(), adj.indptr.tolist()
+            lists = [list(zip(ind[ptr[i] : ptr[i + 1]], data[ptr[i] : ptr[i + 1]])) for i in range(len(ptr) - 1)]
+            self._adjacency_lists[scan] = lists
+        return lists
+
+    def add(self, graphs: Iterable[NavGraph]) -> None:
+        """Load scans not yet present (features read once each); one reallocation per call."""
+        new = [g for g in graphs if g.scan not in self.offsets]
+        new = list({g.scan: g for g in new}.values())
+        if not new:
+            return
+        tables = [candidate_table(g) for g in new]
+        width = max([self.width] + [t["nbr"].shape[1] for t in tables])
+
+        def pad(old: np.ndarray, parts: list[np.ndarray], fill: float) -> np.ndarray:
+            blocks = [old, *parts]
+            out = np.full((sum(b.shape[0] for b in blocks), width), fill, dtype=old.dtype)
+            row = 0
+            for b in blocks:
+                out[row : row + b.shape[0], : b.shape[1]] = b
+                row += b.shape[0]
+            return out
+
+        self.nbr = pad(self.nbr, [t["nbr"] for t in tables], -1)
+        self.view = pad(self.view, [t["view"] for t in tables], -1)
+        self.heading = pad(self.heading, [t["heading"] for t in tables], 0.0)
+        self.elevation = pad(self.elevation, [t["elevation"] for t in tables], 0.0)
+        self.distance = pad(self.distance, [t["distance"] for t in tables], 0.0)
+        self.deg = np.concatenate([self.deg, *[t["deg"] for t in tables]])
+        self.position = np.concatenate([self.position, *[g.positions for g in new]])
+        stacks = [scan_array(self.features, g.scan, g.viewpoints).reshape(-1, self.dim) for g in new]
+        self.flat = np.concatenate([self.flat[:-1], *stacks, np.zeros((1, self.dim), dtype=np.float32)])
+        self.feat = self.flat[:-1].reshape(-1, geometry.NUM_VIEWS, self.dim)
+        self.width = width
+        for g in new:
+            self.offsets[g.scan] = self.total
+            self.graphs[g.scan] = g
+            self.total += len(g)

@@ -1,0 +1,86 @@
+"""Teachers: the reference path's next hop (imitation), the graph-exploration teacher (GE) and
+the distance to the nearest target (rewards). STOP is -1 throughout.
+
+Each works on a :class:`SoonEnv` (one action per agent, ``[B]``) and has a graph-level form
+for a single node (``*_at``) used by tests and by agents outside the environment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from soonav.env.env import STOP, UNSEEN, SoonEnv
+from soonav.scenes.graph import NavGraph
+
+
+# --- graph level ---------------------------------------------------------------------------
+def nearest_target_at(graph: NavGraph, node: int, targets: Sequence[int]) -> tuple[int, float]:
+    """The target node nearest (shortest path) to ``node`` and its distance (lowest index on ties)."""
+    targets = sorted(int(t) for t in targets)
+    d = graph.dist[node, targets]
+    k = int(np.argmin(d))
+    return targets[k], float(d[k])
+
+
+def next_hop_at(graph: NavGraph, node: int, targets: Sequence[int]) -> int:
+    """Next node on the shortest path from ``node`` to its nearest target; STOP at a target or when unreachable."""
+    goal, d = nearest_target_at(graph, node, targets)
+    if d == 0.0 or not np.isfinite(d):
+        return STOP
+    return int(graph.pred[goal, node])  # undirected: node's predecessor on the path from goal
+
+
+def exploration_choice_at(graph: NavGraph, node: int, targets: Sequence[int], frontier: Sequence[int]) -> int:
+    """GE teacher: the frontier node nearest (shortest path) to a target; STOP at a target.
+
+    With no reachable frontier node it falls back to :func:`next_hop_at`.
+    """
+    if int(node) in {int(t) for t in targets}:
+        return STOP
+    frontier = sorted(int(f) for f in frontier)
+    if frontier:
+        d = graph.dist[np.ix_(frontier, sorted(int(t) for t in targets))].min(axis=1)
+        if np.isfinite(d).any():
+            return frontier[int(np.argmin(d))]
+    return next_hop_at(graph, node, targets)
+
+
+# --- batched over an environment -----------------------------------------------------------
+def distance_to_target(env: SoonEnv) -> np.ndarray:
+    """Shortest-path distance from each agent's node to its nearest target ``[B]`` (inf: unreachable)."""
+    return env.distance_to_target()
+
+
+def reference_next_hop(env: SoonEnv) -> np.ndarray:
+    """Per agent: the next hop of the shortest path to its nearest target; STOP at a target.
+
+    Finished agents and agents whose targets are unreachable get STOP.
+    """
+    b = env.batch_size
+    rows = np.arange(b)
+    node = env._node
+    goal = env._nearest[rows, node]
+    out = np.full(b, STOP, dtype=np.int64)
+    move = ~env.done & ~env._is_target[rows, node] & np.isfinite(env._to_target[rows, node])
+    for r in np.flatnonzero(move).tolist():
+        out[r] = env._graph[r].pred[goal[r], node[r]]
+    return out
+
+
+def exploration_teacher(env: SoonEnv) -> np.ndarray:
+    """Per agent (GE): among observed-but-unvisited nodes, the one nearest to a target; STOP at a target.
+
+    Ties go to the lowest node index; an agent with no reachable frontier node gets the
+    reference next hop; finished agents get STOP.
+    """
+    rows = np.arange(env.batch_size)
+    node = env._node
+    frontier = (env._seen_hop < UNSEEN) & (env._visit_hop == UNSEEN)
+    masked = np.where(frontier, env._to_target, np.inf)
+    choice = masked.argmin(axis=1)
+    best = masked[rows, choice]
+    out = np.where(np.isfinite(best), choice, reference_next_hop(env))
+    out[env._is_target[rows, node] | env.done] = STOP
+    return out.astype(np.int64)

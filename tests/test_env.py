@@ -1,0 +1,305 @@
+"""SoonEnv: hand-made tiny graphs for the edge cases, and a contract test on real houses."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import line_graph
+
+from soonav.datasets.episode import Episode, Target
+from soonav.env import STOP, EnvConfig, SoonEnv
+from soonav.env.teachers import exploration_teacher
+from soonav.features.base import CachedFeatures
+from soonav.scenes.graph import NavGraph
+
+
+class IdFeatures(CachedFeatures):
+    """Feature of (viewpoint ``v<i>``, view) = ``[i, view]``: shows which view was gathered."""
+
+    dim = 2
+
+    def _load(self, scan: str, viewpoint: str) -> np.ndarray:
+        i = float(viewpoint.lstrip("vabcdt") or 0)
+        return np.stack([np.full(36, i), np.arange(36)], axis=1)
+
+
+def episode(scan: str, start: str, targets: tuple[str, ...], heading: float = 0.0, item: int = 1) -> Episode:
+    return Episode(
+        f"{item}_0", item, scan, (start,), "go", tuple(Target(t) for t in targets), heading=heading, start_index=0
+    )
+
+
+def make_env(*graphs: NavGraph, **config) -> SoonEnv:
+    return SoonEnv({g.scan: g for g in graphs}, IdFeatures(), EnvConfig(**config))
+
+
+def ring_graph() -> NavGraph:
+    """A=(0,0) B=(1,0) C=(1,1) T=(0,1.5); edges A-B, B-C, C-T, A-T (B->C->T is shorter than B->A->T)."""
+    pos = [[0, 0, 1.5], [1, 0, 1.5], [1, 1, 1.5], [0, 1.5, 1.5]]
+    return NavGraph.from_edges("ring", ["a0", "b1", "c2", "t3"], pos, [(0, 1), (1, 2), (2, 3), (0, 3)])
+
+
+# --- observations --------------------------------------------------------------------------
+def test_reset_observation_on_a_line():
+    env = make_env(line_graph(5), angle_repeat=2)
+    obs = env.reset([episode("line", "v0", ("v4",)), episode("line", "v2", ("v4",), heading=math.pi / 2, item=2)])
+    assert obs.node.tolist() == [0, 2] and obs.viewpoint == ["v0", "v2"]
+    assert obs.pano.shape == (2, 36, 2) and obs.pano[1, 5].tolist() == [2.0, 5.0]
+    assert obs.cand_node.tolist() == [[1, -1], [1, 3]]
+    assert obs.cand_mask.tolist() == [[True, False], [True, True]]
+    # v1 is straight ahead (+y) of v0: heading 0, horizon -> view 12
+    assert obs.cand_view[0, 0] == 12 and obs.cand_view[1].tolist() == [18, 12]
+    np.testing.assert_allclose(obs.cand_distance, [[1, 0], [1, 1]])
+    # agent 1 faces +x (heading pi/2): v3 (+y) is at -pi/2, v1 (-y) at +pi/2
+    np.testing.assert_allclose(obs.cand_heading[1], [math.pi / 2, -math.pi / 2], atol=1e-6)
+    np.testing.assert_allclose(obs.cand_elevation, 0.0, atol=1e-7)
+    assert obs.cand_feature.shape == (2, 2, 2 + 8)
+    np.testing.assert_allclose(obs.cand_feature[0, 0], [0, 12, 0, 1, 0, 1, 0, 1, 0, 1], atol=1e-6)
+    np.testing.assert_allclose(obs.cand_feature[1, 1], [2, 12, -1, 0, 0, 1, -1, 0, 0, 1], atol=1e-6)
+    assert not obs.cand_feature[0, 1].any()  # padding is all zero
+    np.testing.assert_allclose(obs.position[1], [0, 2, 1.5])
+    assert obs.steps.tolist() == [0, 0] and not obs.done.any()
+    assert env.visited(0).tolist() == [True, False, False, False, False]
+    assert env.observed(1).tolist() == [False, True, True, True, False]
+    assert env.frontier(1).tolist() == [1, 3]
+
+
+def test_step_moves_rewards_and_heading():
+    env = make_env(line_graph(5))
+    env.reset([episode("line", "v2", ("v4",))])
+    obs, reward, term, trunc, info = env.step(np.array([1]))  # away from the target
+    assert reward.tolist() == [-1.0] and not term[0] and not trunc[0]
+    assert obs.heading[0] == pytest.approx(math.pi)  # heading of the last move (-y)
+    np.testing.assert_allclose(np.abs(obs.cand_heading[0]), [0.0, math.pi], atol=1e-6)  # v0 ahead, v2 behind
+    assert info["distance"].tolist() == [3.0] and info["hops"].tolist() == [1]
+    assert env.frontier(0).tolist() == [3, 0]  # in the order first observed
+    obs, reward, *_ = env.step([2])
+    assert reward[0] == pytest.approx(1.0) and obs.steps[0] == 2
+
+
+def test_graph_action_to_far_observed_node_records_every_hop():
+    env = make_env(line_graph(5))
+    env.reset([episode("line", "v2", ("v0",))])
+    env.step([3])
+    obs, reward, _, _, info = env.step([1])  # v1: observed from v2, not adjacent to v3
+    assert env.trajectories()[0].path == ("v2", "v3", "v2", "v1")
+    assert info["hops"].tolist() == [2] and obs.steps[0] == 2  # one decision
+    assert reward[0] == pytest.approx(2.0)  # d(v3)=3 -> d(v1)=1
+    assert obs.heading[0] == pytest.approx(math.pi)
+
+
+def test_graph_action_uses_explored_edges_only():
+    env = make_env(ring_graph())
+    env.reset([episode("ring", "a0", ("t3",))])
+    env.step([1])  # a0 -> b1; t3 was observed from a0, c2 from b1
+    # the scan's shortest b1 -> t3 runs over the unexplored edge c2-t3; the explored one goes back via a0
+    _, reward, *_ = env.step([3])
+    assert env.trajectories()[0].path == ("a0", "b1", "a0", "t3")
+    assert reward[0] == pytest.approx(env.graph(0).dist[1, 3] - 0.0)
+    assert env.visited(0).tolist() == [True, True, False, True]
+
+
+def test_invalid_actions_raise():
+    env = make_env(line_graph(5))
+    env.reset([episode("line", "v0", ("v4",))])
+    with pytest.raises(ValueError, match="neither a neighbour nor observed"):
+        env.step([3])
+    with pytest.raises(ValueError, match="not STOP"):
+        env.step([5])
+    with pytest.raises(ValueError, match="not STOP"):
+        env.step([-2])
+    with pytest.raises(ValueError, match="current node"):
+        env.step([0])
+    with pytest.raises(ValueError, match="expected 1 actions"):
+        env.step([1, 1])
+
+
+def test_stop_bonus_terminated_and_finished_agents_ignored():
+    env = make_env(line_graph(8))
+    env.reset([episode("line", "v2", ("v4",)), episode("line", "v0", ("v7",), item=2)])
+    obs, reward, term, trunc, info = env.step([STOP, 1], obj_direction=np.array([[0.25, 0.5], [0.1, 0.2]]))
+    assert reward.tolist() == [2.0, 1.0]  # within 3 m: +2 ; the mover gains 1 m
+    assert term.tolist() == [True, False] and not trunc.any() and info["ended"].tolist() == [True, False]
+    # the stopped agent's action (even an invalid one) is ignored, its reward is 0
+    obs, reward, term, trunc, info = env.step([7, STOP])
+    assert reward.tolist() == [0.0, -2.0] and term.all() and not info["ended"][0]
+    assert obs.done.all() and obs.steps.tolist() == [1, 2]
+    t0, t1 = env.trajectories()
+    assert t0.path == ("v2",) and (t0.obj_heading, t0.obj_elevation) == (0.25, 0.5)
+    assert t1.path == ("v0", "v1") and (t1.obj_heading, t1.obj_elevation) == (0.1, 0.2)
+    assert t1.item_id == 2 and t1.start_index == 0
+
+
+def test_truncation_after_max_steps():
+    env = make_env(line_graph(5), max_steps=2)
+    env.reset([episode("line", "v0", ("v4",))])
+    _, _, term, trunc, _ = env.step([1], obj_direction=np.array([[0.3, 0.4]]))
+    assert not trunc[0]
+    _, reward, term, trunc, info = env.step([2])
+    assert trunc.tolist() == [True] and term.tolist() == [False] and info["ended"][0]
+    assert reward[0] == pytest.approx(1.0)  # no bonus on truncation
+    t = env.trajectories()[0]
+    assert t.path == ("v0", "v1", "v2") and (t.obj_heading, t.obj_elevation) == (0.3, 0.4)
+    _, reward, _, trunc, _ = env.step([3])
+    assert reward[0] == 0.0 and env.trajectories()[0].path == ("v0", "v1", "v2")
+
+
+def test_mixed_scans_in_one_batch_and_default_direction():
+    env = make_env(line_graph(3), ring_graph())
+    obs = env.reset([episode("ring", "a0", ("t3",)), episode("line", "v0", ("v2",), item=2)])
+    assert obs.cand_node.tolist() == [[1, 3], [1, -1]]
+    obs, reward, term, *_ = env.step([3, 1])
+    assert obs.viewpoint == ["t3", "v1"]
+    assert env.distance_to_target().tolist() == [0.0, 1.0]
+    t = env.trajectories()[0]
+    assert (t.obj_heading, t.obj_elevation) == (0.0, 0.5)
+
+
+def test_episode_targets_fall_back_to_goal_and_missing_targets_error():
+    g = line_graph(4)
+    env = make_env(g)
+    ep = Episode("e", 1, "line", ("v0", "v1", "v3"), "go", ())
+    env.reset([ep])
+    assert env.distance_to_target().tolist() == [3.0]
+    with pytest.raises(Exception, match="no target viewpoint"):
+        env.reset([episode("line", "v0", ("elsewhere",))])
+
+
+# --- contract on real houses ----------------------------------------------------------------
+def _random_rollout(env: SoonEnv, episodes, seed: int):
+    rng = np.random.default_rng(seed)
+    obs = env.reset(episodes)
+    rewards, log = [], []
+    while not obs.done.all():
+        actions = np.full(len(episodes), STOP)
+        for b in range(len(episodes)):
+            u = rng.random(3)
+            cands = obs.cand_node[b][obs.cand_mask[b]]
+            front = env.frontier(b)
+            if u[0] < 0.05:
+                continue
+            if len(front) and u[1] < 0.3:
+                actions[b] = front[int(u[2] * len(front))]
+            elif len(cands):
+                actions[b] = cands[int(u[2] * len(cands))]
+        before = obs.done.copy()
+        obs, reward, term, trunc, info = env.step(actions, obj_direction=rng.random((len(episodes), 2)))
+        assert not (term & trunc).any()
+        assert (reward[before] == 0).all()
+        assert (obs.cand_node[obs.cand_mask] >= 0).all() and (obs.cand_node[~obs.cand_mask] == -1).all()
+        rewards.append(reward)
+        log.append((term.copy(), trunc.copy()))
+    return env.trajectories(), np.array(rewards), log
+
+
+def _check_contract(real_graphs, features, episodes, max_steps=12):
+    env = SoonEnv(real_graphs, features, EnvConfig(max_steps=max_steps))
+    trajs, rewards, log = _random_rollout(env, episodes, seed=3)
+    trajs2, rewards2, _ = _random_rollout(
+        SoonEnv(real_graphs, features, EnvConfig(max_steps=max_steps)), episodes, seed=3
+    )
+    assert trajs == trajs2 and np.array_equal(rewards, rewards2)  # seeded determinism
+    term, trunc = log[-1]
+    assert (term ^ trunc).all()  # every agent ended exactly one way
+    assert len(log) <= max_steps
+    for ep, traj in zip(episodes, trajs):
+        g = real_graphs.get(ep.scan)
+        assert traj.item_id == ep.item_id and traj.start_index == ep.start_index and traj.path[0] == ep.start
+        for a, b in zip(traj.path[:-1], traj.path[1:]):
+            assert g.is_edge(a, b), (ep.episode_id, a, b)
+    # summed rewards telescope: start distance - final distance + the stop bonuses
+    final = env.distance_to_target()
+    start = np.array([env._to_target[b, env.graph(b).idx(ep.start)] for b, ep in enumerate(episodes)])
+    bonus = np.where(term, np.where(final <= 3.0, 2.0, -2.0), 0.0)
+    finite = np.isfinite(start)
+    np.testing.assert_allclose(rewards.sum(0)[finite], (start - final + bonus)[finite], atol=1e-6)
+    return env, trajs
+
+
+@pytest.fixture(scope="module")
+def object_features(real_data):
+    from soonav.features.objects import ObjectSemanticFeatures
+    from soonav.scenes.objects import ObjectStore
+
+    store = ObjectStore(real_data / "REVERIE" / "BBox")
+    train = (real_data / "mp3d" / "splits" / "scenes_train.txt").read_text().split()
+    return ObjectSemanticFeatures.from_scans(store, train[:8])
+
+
+def _spread(episodes, n=24):
+    step = max(len(episodes) // n, 1)
+    return episodes[::step][:n]
+
+
+@pytest.mark.realdata
+def test_contract_soon_test_split(real_data, real_graphs, object_features):
+    from soonav.datasets.fao import load_fao_episodes
+
+    episodes = _spread(load_fao_episodes(real_data / "SOON" / "test.json"))
+    env, trajs = _check_contract(real_graphs, object_features, episodes)
+    assert env.tables.feat.shape[2] == object_features.dim
+
+
+@pytest.mark.realdata
+def test_contract_r2r_and_metrics(real_data, real_graphs, object_features):
+    from soonav.datasets.r2r import read_r2r
+
+    episodes = _spread(read_r2r(real_data / "R2R" / "R2R_val_unseen.json"))
+    env, trajs = _check_contract(real_graphs, object_features, episodes)
+    metrics = pytest.importorskip("soonav.evaluation.metrics")
+    for b, (ep, traj) in enumerate(zip(episodes, trajs)):
+        g = real_graphs.get(ep.scan)
+        score = metrics.r2r_score(g, ep, traj.path)
+        # recomputed by hand from the positions: every hop is an edge, so TL is the Euclidean sum
+        pos = np.array([g.positions[g.idx(v)] for v in traj.path])
+        tl = float(np.linalg.norm(np.diff(pos, axis=0), axis=1).sum())
+        assert score.trajectory_length == pytest.approx(tl, rel=1e-9)
+        assert score.nav_error == pytest.approx(env.distance_to_target()[b])  # R2R target = the goal
+        assert score.steps == len(traj.path) - 1
+
+
+@pytest.mark.realdata
+def test_contract_reverie_targets(real_data, real_graphs, object_features):
+    from soonav.datasets.r2r import read_r2r
+    from soonav.scenes.objects import ObjectStore
+
+    store = ObjectStore(real_data / "REVERIE" / "BBox")
+    episodes = _spread(read_r2r(real_data / "REVERIE" / "REVERIE_val_unseen.json", targets=store.targets))
+    assert any(len(ep.targets) > 1 for ep in episodes)
+    _check_contract(real_graphs, object_features, episodes)
+    # the GE teacher drives every agent to a target viewpoint and STOPs there
+    env = SoonEnv(real_graphs, object_features, EnvConfig(max_steps=60))
+    obs = env.reset(episodes)
+    while not obs.done.all():
+        obs, _, term, trunc, _ = env.step(exploration_teacher(env))
+    assert term.all() and (env.distance_to_target() == 0).all()
+    for ep, traj in zip(episodes, env.trajectories()):
+        assert traj.path[-1] in ep.target_viewpoints
+
+
+def ep_item(items, ep):
+    return next(it for it in items if it.instr_id == ep.item_id)
+
+
+@pytest.mark.realdata
+def test_soon_trajectories_score_with_official_metrics(real_data, real_graphs, object_features):
+    from soonav.datasets.fao import item_episodes, read_fao
+
+    metrics = pytest.importorskip("soonav.evaluation.metrics")
+    items = read_fao(real_data / "SOON" / "test.json")[:3]
+    episodes = [ep for it in items for ep in item_episodes(it)]
+    env, trajs = _check_contract(real_graphs, object_features, episodes)
+    by_item: dict = {}
+    for t in trajs:
+        by_item.setdefault(t.item_id, []).append(t)
+    scores = metrics.score_soon(real_graphs, items, by_item)
+    assert len(scores) == len(episodes) and all(s.submitted for s in scores)
+    for s, ep, t in zip(scores, episodes, trajs):
+        g = real_graphs.get(ep.scan)
+        # the evaluator matches the first ground-truth path with this start (test starts repeat)
+        assert s.start_index == [p[0] for p in ep_item(items, ep).paths].index(ep.start)
+        # test items carry no targets: the goal is the start, so NE is the final distance from it
+        assert s.nav_error == pytest.approx(g.distance(t.path[-1], ep.start))
+        assert s.loc_success == 0.0

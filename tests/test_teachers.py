@@ -1,0 +1,105 @@
+"""Teachers on hand-computed tiny graphs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import line_graph
+from test_env import episode, make_env, ring_graph
+
+from soonav.datasets.episode import Target
+from soonav.env import STOP
+from soonav.env.teachers import (
+    distance_to_target,
+    exploration_choice_at,
+    exploration_teacher,
+    nearest_target_at,
+    next_hop_at,
+    reference_next_hop,
+)
+from soonav.scenes.graph import NavGraph
+
+
+def test_graph_level_teachers_on_a_line():
+    g = line_graph(5)
+    assert nearest_target_at(g, 1, [4, 0]) == (0, 1.0)
+    assert next_hop_at(g, 1, [0, 4]) == 0
+    assert next_hop_at(g, 2, [4]) == 3
+    assert next_hop_at(g, 4, [4]) == STOP
+    assert exploration_choice_at(g, 2, [4], frontier=[1, 3]) == 3
+    assert exploration_choice_at(g, 4, [4], frontier=[3]) == STOP
+    assert exploration_choice_at(g, 1, [4], frontier=[]) == 2  # nothing to explore: walk on
+
+
+def test_unreachable_target_stops():
+    g = NavGraph.from_edges("split", ["a", "b", "c"], [[0, 0, 0], [0, 1, 0], [5, 5, 0]], [(0, 1)])
+    assert next_hop_at(g, 0, [2]) == STOP
+
+
+def test_batched_reference_next_hop_and_distance():
+    env = make_env(line_graph(6))
+    env.reset(
+        [
+            episode("line", "v0", ("v3",)),
+            episode("line", "v4", ("v0", "v5"), item=2),  # nearest target: v5 (1 m)
+            episode("line", "v3", ("v3",), item=3),  # already there
+        ]
+    )
+    assert reference_next_hop(env).tolist() == [1, 5, STOP]
+    assert distance_to_target(env).tolist() == [3.0, 1.0, 0.0]
+    # imitation: following the teacher reaches the targets and stops there
+    for _ in range(5):
+        env.step(reference_next_hop(env))
+    assert env.done.all() and (distance_to_target(env) == 0).all()
+    assert [t.path for t in env.trajectories()] == [("v0", "v1", "v2", "v3"), ("v4", "v5"), ("v3",)]
+
+
+def test_exploration_teacher_picks_the_frontier_node_nearest_to_a_target():
+    env = make_env(line_graph(5))
+    env.reset([episode("line", "v2", ("v4",))])
+    assert exploration_teacher(env).tolist() == [3]  # frontier {v1: 3 m, v3: 1 m}
+    env.step([1])  # the agent wanders off to v1; frontier {v3, v0}
+    assert exploration_teacher(env).tolist() == [3]  # a graph action back past v2
+    env.step([3])
+    assert env.trajectories()[0].path == ("v2", "v1", "v2", "v3")
+    assert exploration_teacher(env).tolist() == [4]
+    env.step([4])
+    assert exploration_teacher(env).tolist() == [STOP]
+
+
+def test_exploration_teacher_non_adjacent_choice_on_a_ring():
+    env = make_env(ring_graph())
+    env.reset([episode("ring", "a0", ("t3",))])
+    env.step([1])  # at b1: frontier {t3 (0 m), c2}
+    assert exploration_teacher(env).tolist() == [3]
+    # the reference teacher instead follows the scan's shortest path (via c2)
+    assert reference_next_hop(env).tolist() == [2]
+
+
+def test_finished_agents_get_stop():
+    env = make_env(line_graph(3))
+    env.reset([episode("line", "v0", ("v2",)), episode("line", "v0", ("v2",), item=2)])
+    env.step([STOP, 1])
+    assert reference_next_hop(env).tolist() == [STOP, 2]
+    assert exploration_teacher(env).tolist() == [STOP, 2]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_exploration_teacher_matches_graph_level_form(seed):
+    rng = np.random.default_rng(seed)
+    n = 9
+    pos = rng.uniform(0, 6, (n, 3))
+    edges = [(i, i + 1) for i in range(n - 1)] + [(int(a), int(b)) for a, b in rng.integers(0, n, (6, 2))]
+    g = NavGraph.from_edges("rand", [f"v{i}" for i in range(n)], pos, edges)
+    env = make_env(g)
+    from soonav.datasets.episode import Episode
+
+    env.reset([Episode("e", 1, "rand", ("v0",), "go", (Target("v8"), Target("v5")))])
+    for _ in range(12):
+        if env.done.all():
+            break
+        b = 0
+        want = exploration_choice_at(g, int(env.node[b]), [8, 5], env.frontier(b))
+        assert exploration_teacher(env)[b] == want
+        env.step(exploration_teacher(env))
+    assert env.done.all() and env.trajectories()[0].path[-1] in ("v8", "v5")
