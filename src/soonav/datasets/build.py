@@ -16,7 +16,7 @@ import tempfile
 import time
 import zlib
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -305,15 +305,14 @@ def write_benchmark(result: BuildResult, out: str | os.PathLike) -> Path:
     return out
 
 
-def ensure_fao_reverie(data_root: str | os.PathLike, seed: int = 0) -> Path:
-    """The fao-reverie benchmark in ``cache_dir()/fao-reverie-<seed>``, built atomically on first use."""
-    final = cache_dir() / f"fao-reverie-{seed}"
+def ensure_built(final: Path, build: Callable[[], BuildResult]) -> Path:
+    """``final`` if it holds a complete build, else ``build()`` written to a temporary folder and renamed there."""
     if (final / "benchmark.json").exists():
         return final
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
     try:
-        write_benchmark(build_fao_reverie(data_root, BuildConfig(seed=seed)), tmp)
+        write_benchmark(build(), tmp)
         if final.exists() and not (final / "benchmark.json").exists():
             shutil.rmtree(final)  # a stale, incomplete earlier attempt
         os.rename(tmp, final)
@@ -324,3 +323,59 @@ def ensure_fao_reverie(data_root: str | os.PathLike, seed: int = 0) -> Path:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
     return final
+
+
+def ensure_fao_reverie(data_root: str | os.PathLike, seed: int = 0) -> Path:
+    """The fao-reverie benchmark in ``cache_dir()/fao-reverie-<seed>``, built atomically on first use."""
+    return ensure_built(
+        cache_dir() / f"fao-reverie-{seed}", lambda: build_fao_reverie(data_root, BuildConfig(seed=seed))
+    )
+
+
+#: R2R benchmark split -> R2R file split (R2R test has no goals: left out).
+R2R_SPLITS = {"train": "train", "val_seen": "val_seen", "val_unseen": "val_unseen"}
+
+
+def r2r_items(path: str | os.PathLike) -> list[FaoItem]:
+    """R2R items as FAO items: one start (the path's), the path's end as the single target, each
+    instruction a group with only the full part. The official SOON metrics on these items are
+    exactly the R2R metrics (NE, OSR, SR, SPL)."""
+    items = []
+    for k, raw in enumerate(read_json(path)):
+        try:
+            vps = tuple(str(v) for v in raw["path"])
+            items.append(
+                FaoItem(
+                    instr_id=int(raw["path_id"]),
+                    scan=str(raw["scan"]),
+                    paths=(vps,),
+                    instructions=tuple(("", "", "", "", str(t)) for t in raw["instructions"]),
+                    targets=(Target(viewpoint=vps[-1]),),
+                    extra={"heading": float(raw.get("heading", 0.0)), "distance": raw.get("distance")},
+                )
+            )
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise DataError(f"not an R2R item ({exc})", file=str(path), item=k) from None
+    return items
+
+
+def build_r2r(data_root: str | os.PathLike) -> BuildResult:
+    """The R2R train / val_seen / val_unseen files as a benchmark (Table 6 of the paper)."""
+    root = Path(data_root)
+    splits = {name: r2r_items(root / "R2R" / f"R2R_{src}.json") for name, src in R2R_SPLITS.items()}
+    manifest = {
+        "name": "r2r",
+        "data_root": str(root),
+        "connectivity": str(connectivity_dir(root)),
+        "objects": str(objects_dir(root)),
+        "counts": {
+            name: {"items": len(v), "episodes": sum(len(i.instructions) for i in v)} for name, v in splits.items()
+        },
+        "left_out": {"test": "R2R test has no ground-truth paths"},
+    }
+    return BuildResult(splits=splits, manifest=manifest)
+
+
+def ensure_r2r(data_root: str | os.PathLike) -> Path:
+    """The R2R benchmark in ``cache_dir()/r2r``, built on first use."""
+    return ensure_built(cache_dir() / "r2r", lambda: build_r2r(data_root))

@@ -150,6 +150,7 @@ def item_episodes(item: FaoItem) -> list[Episode]:
                     instruction=parts[PARTS.index("full")],
                     targets=item.targets,
                     parts=parts,
+                    heading=float(item.extra.get("heading", 0.0)),
                     kind="soon",
                     start_index=k,
                     group_index=g,

@@ -1,0 +1,64 @@
+"""``soonav benchmark RECIPE`` (the paper's tables) and ``soonav demo`` (table3 on generated houses)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from soonav.experiments.recipes import BUDGETS, RECIPES, get_budget, get_recipe
+from soonav.experiments.report import write_report
+from soonav.experiments.runner import column_splits, resolve_data, run_recipe, summarise
+from soonav.training.data import load_benchmark
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``benchmark`` and ``demo``."""
+    b = sub.add_parser("benchmark", help="run one of the paper's experiments and write a report")
+    b.add_argument("recipe", choices=sorted(RECIPES))
+    b.add_argument("--data", default="fao-synth", help="fao-synth (default), fao-reverie or a benchmark folder")
+    b.add_argument("--data-root", default=None, help="real-data root (fao-reverie, r2r); default $SOONAV_DATA")
+    b.add_argument("--seeds", type=int, default=1, help="seeds per variant (mean and std reported)")
+    b.add_argument("--budget", default="short", choices=sorted(BUDGETS), help="training length per run")
+    b.add_argument("--out", default=None, help="output folder (default runs/<recipe>-<data>)")
+    b.add_argument("overrides", nargs="*", help="config overrides for every run, e.g. agent.hidden=256")
+    b.set_defaults(func=run_benchmark)
+
+    d = sub.add_parser("demo", help="the main job: GBE and the baselines on generated houses, Table 3")
+    d.add_argument("--budget", default="short", choices=sorted(BUDGETS))
+    d.add_argument("--out", default="runs/demo")
+    d.add_argument("overrides", nargs="*")
+    d.set_defaults(func=run_demo, recipe="table3", data="fao-synth", data_root=None, seeds=1)
+
+
+def run_benchmark(args: argparse.Namespace) -> int:
+    """Resolve the data, train every variant, print the table and write the report."""
+    recipe, budget = get_recipe(args.recipe), get_budget(args.budget)
+    started = time.perf_counter()
+    bench_dir = resolve_data(recipe, args.data, budget, args.data_root)
+    out = Path(args.out or f"runs/{recipe.name}-{bench_dir.name}")
+    bench = load_benchmark(str(bench_dir))
+    splits = column_splits(recipe, bench)
+    results = run_recipe(recipe, bench_dir, args.seeds, budget, out, args.overrides)
+    rows = summarise(results, recipe, splits)
+    md, table = write_report(
+        recipe, rows, results, bench, splits, budget, args.seeds, out, time.perf_counter() - started
+    )
+    print()
+    print(recipe.title)
+    print(table)
+    print(f"\nreport: {md}  (wall time {(time.perf_counter() - started) / 60:.1f} min)")
+    return 0
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """Say what will happen and how long it takes, then run the table3 recipe."""
+    budget = get_budget(args.budget)
+    print(
+        f"soonav demo: generates the fao-synth houses on first use, trains 5 agents (Speaker-Follower, RCM, AuxRN, "
+        f"GBE w/o GE, GBE; Random needs no training) for {budget.iterations} iterations each, evaluates every split "
+        f"and prints the paper's Table 3. Expected: about {budget.minutes:.0f} minutes on 2 CPU cores. "
+        f"Output: {args.out}/report.md",
+        flush=True,
+    )
+    return run_benchmark(args)

@@ -1,0 +1,139 @@
+"""The paper's experiments as named recipes (configs in the package, not shell scripts)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from soonav.errors import SoonavError
+from soonav.experiments import paper
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One row of a results table: an agent with config overrides."""
+
+    label: str
+    agent: str
+    overrides: tuple[str, ...] = ()
+    paper: dict[str, tuple] = field(default_factory=dict, compare=False, hash=False)
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """A results table: rows (variants), column groups (splits) and metrics per group."""
+
+    name: str
+    title: str
+    variants: tuple[Variant, ...]
+    splits: tuple[str, ...]
+    metrics: tuple[str, ...]
+    data: str | None = None  # forced benchmark (r2r); None: the --data given
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long each run trains (and on which generated preset when the data is fao-synth)."""
+
+    name: str
+    synth_preset: str
+    iterations: int
+    batch_size: int
+    eval_every: int
+    eval_max_episodes: int
+    minutes: float  # what the whole table3 recipe takes on 2 cores, told up front
+
+    def overrides(self) -> tuple[str, ...]:
+        """Trainer overrides for this budget."""
+        return (
+            f"train.iterations={self.iterations}",
+            f"train.batch_size={self.batch_size}",
+            f"train.eval_every={self.eval_every}",
+            f"train.eval_max_episodes={self.eval_max_episodes}",
+            f"train.checkpoint_every={self.eval_every}",
+        )
+
+
+BUDGETS = {
+    "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
+    "short": Budget(
+        "short", "default", iterations=300, batch_size=16, eval_every=100, eval_max_episodes=120, minutes=13
+    ),
+    "full": Budget("full", "default", iterations=3000, batch_size=16, eval_every=500, eval_max_episodes=0, minutes=120),
+}
+
+T3 = paper.TABLE3
+TABLE3 = Recipe(
+    name="table3",
+    title="Table 3: baselines and GBE (OSR / SR / SPL / SFPL, %)",
+    variants=(
+        Variant("Random", "random", paper=T3["random"]),
+        Variant("Speaker-Follower", "speaker_follower", paper=T3["speaker_follower"]),
+        Variant("RCM", "rcm", paper=T3["rcm"]),
+        Variant("AuxRN", "auxrn", paper=T3["auxrn"]),
+        Variant("GBE w/o GE", "gbe_no_ge", paper=T3["gbe_no_ge"]),
+        Variant("GBE", "gbe", paper=T3["gbe"]),
+    ),
+    splits=("val_seen_instrs", "val_seen_house", "test"),
+    metrics=("OSR", "SR", "SPL", "SFPL"),
+)
+
+MODALITIES = Recipe(
+    name="modalities",
+    title="Table 4: GBE with vision and language each on or off (SR / SPL / SFPL, %)",
+    variants=tuple(
+        Variant(
+            f"vision {'on' if v else 'off'}, language {'on' if lang else 'off'}",
+            "gbe",
+            (f"agent.use_vision={str(v).lower()}", f"agent.use_language={str(lang).lower()}"),
+            paper={"test": paper.MODALITIES[(v, lang)]},
+        )
+        for v, lang in ((False, False), (True, False), (False, True), (True, True))
+    ),
+    splits=("test",),
+    metrics=("SR", "SPL", "SFPL"),
+)
+
+GRANULARITY = Recipe(
+    name="granularity",
+    title="Table 5: GBE by instruction granularity (SR / SPL / SFPL, %)",
+    variants=tuple(
+        Variant(label, "gbe", (f"agent.granularity={g}",), paper={"test": paper.GRANULARITY[g]})
+        for label, g in (
+            ("(1) object name", "name"),
+            ("(1)+(2) + attributes, relations", "name_attr_rel"),
+            ("(1)+(2)+(3) + region", "region"),
+            ("(4) full description", "full"),
+        )
+    ),
+    splits=("test",),
+    metrics=("SR", "SPL", "SFPL"),
+)
+
+R2R = Recipe(
+    name="r2r",
+    title="Table 6 layout on R2R: NE (m) / OSR / SR / SPL (%)",
+    variants=(
+        Variant("Speaker-Follower", "speaker_follower", paper={"val_unseen": paper.R2R["Speaker-Follower"]}),
+        Variant("RCM", "rcm", paper={"val_unseen": paper.R2R["RCM"]}),
+        Variant("GBE", "gbe", paper={"val_unseen": paper.R2R["GBE"]}),
+    ),
+    splits=("val_seen", "val_unseen"),
+    metrics=("NE", "OSR", "SR", "SPL"),
+    data="r2r",
+)
+
+RECIPES = {r.name: r for r in (TABLE3, MODALITIES, GRANULARITY, R2R)}
+
+
+def get_recipe(name: str) -> Recipe:
+    """A recipe by name (clear error otherwise)."""
+    if name not in RECIPES:
+        raise SoonavError(f"unknown recipe '{name}' (choose from {', '.join(RECIPES)})")
+    return RECIPES[name]
+
+
+def get_budget(name: str) -> Budget:
+    """A training budget by name."""
+    if name not in BUDGETS:
+        raise SoonavError(f"unknown budget '{name}' (choose from {', '.join(BUDGETS)})")
+    return BUDGETS[name]

@@ -1,0 +1,230 @@
+"""The results of a recipe as text tables, ``report.md``, ``report.json`` and figures."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+from soonav.datasets.fao import fao_episodes
+from soonav.datasets.stats import dataset_stats, format_stats_table
+from soonav.evaluation.metrics import soon_score
+from soonav.evaluation.submission import read_submission, validate_submission
+from soonav.experiments import paper
+from soonav.experiments.recipes import Budget, Recipe
+from soonav.experiments.runner import RunResult
+from soonav.io import write_json, write_text
+from soonav.training.data import Benchmark
+from soonav.viz.dataset_figures import plot_dataset_figures
+from soonav.viz.trajectories import plot_curves, plot_episode
+
+SPLIT_TITLES = {
+    "val_seen_instrs": "Val seen instruction",
+    "val_seen_house": "Val seen house",
+    "val_unseen_house": "Val unseen house",
+    "test": "Unseen house (test)",
+    "val_seen": "Val seen",
+    "val_unseen": "Val unseen",
+}
+PERCENT = {"OSR", "SR", "SPL", "SFPL", "det_SR"}
+
+
+def cell(stat: dict, metric: str, with_std: bool) -> str:
+    """A mean (and ± std over seeds) in the table's units: percent for rates, metres for NE."""
+    scale = 100.0 if metric in PERCENT else 1.0
+    mean = stat["mean"]
+    if not math.isfinite(mean):
+        return "-"
+    text = f"{scale * mean:.1f}"
+    return f"{text}±{scale * stat['std']:.1f}" if with_std else text
+
+
+def table_rows(rows: Sequence[dict], recipe: Recipe, splits: Sequence[str], with_std: bool) -> list[list[str]]:
+    """Label plus one cell per (split, metric)."""
+    return [[r["label"], *(cell(r["splits"][s][m], m, with_std) for s in splits for m in recipe.metrics)] for r in rows]
+
+
+def paper_rows(recipe: Recipe, splits: Sequence[str]) -> list[list[str]]:
+    """The published numbers in the same layout ('-' where the paper has none)."""
+    out = []
+    for variant in recipe.variants:
+        cells = []
+        for split, name in zip(recipe.splits, splits, strict=True):
+            values = variant.paper.get(split) or variant.paper.get(name)
+            for k in range(len(recipe.metrics)):
+                v = values[k] if values and k < len(values) else None
+                cells.append("-" if v is None else f"{v:.1f}")
+        out.append([variant.label, *cells])
+    return out
+
+
+def format_text_table(body: list[list[str]], recipe: Recipe, splits: Sequence[str]) -> str:
+    """A two-level header (split, then metric) over aligned columns."""
+    m = len(recipe.metrics)
+    header = ["", *(metric for _ in splits for metric in recipe.metrics)]
+    widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
+    widths[0] = max(widths[0], len("agent"))
+    groups = []
+    for g, split in enumerate(splits):
+        span = sum(widths[1 + g * m + k] for k in range(m)) + 2 * (m - 1)
+        groups.append(SPLIT_TITLES.get(split, split)[:span].center(span))
+    lines = [" " * widths[0] + "  " + " | ".join(groups)]
+    lines.append(
+        "  ".join(h.rjust(w) if i else "agent".ljust(w) for i, (h, w) in enumerate(zip(header, widths, strict=True)))
+    )
+    lines.append("-" * len(lines[-1]))
+    for r in body:
+        lines.append("  ".join(v.rjust(w) if i else v.ljust(w) for i, (v, w) in enumerate(zip(r, widths, strict=True))))
+    return "\n".join(lines)
+
+
+def format_markdown_table(body: list[list[str]], recipe: Recipe, splits: Sequence[str]) -> str:
+    """The same table in markdown (split names in the column headers)."""
+    header = ["agent", *(f"{SPLIT_TITLES.get(s, s)} {m}" for s in splits for m in recipe.metrics)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(r) + " |" for r in body]
+    return "\n".join(lines)
+
+
+def learning_curves(results: Sequence[RunResult], out: Path, split: str) -> list[Path]:
+    """SR and SPL on ``split`` against iteration (seed 0 of each variant), and the training loss."""
+    paths = []
+    for metric in ("SR", "SPL"):
+        curves = {}
+        for r in results:
+            if r.seed == 0 and r.history:
+                curves[r.variant.label] = [
+                    (h["iteration"], 100.0 * h["splits"][split][metric]) for h in r.history if split in h["splits"]
+                ]
+        if curves:
+            paths.append(
+                plot_curves(
+                    curves, out / f"curve_{metric}.png", f"{metric} (%) on {split}", f"{metric} during training"
+                )
+            )
+    losses = {}
+    for r in results:
+        log = r.run_dir / "train.log"
+        if r.seed == 0 and log.exists():
+            points = []
+            for line in log.read_text().splitlines():
+                rec = json.loads(line)
+                if "loss" in rec:
+                    points.append((rec["iteration"], rec["loss"]))
+            if len(points) > 1:
+                window = max(1, len(points) // 30)
+                smooth = [
+                    (
+                        points[i][0],
+                        sum(p[1] for p in points[max(0, i - window + 1) : i + 1])
+                        / len(points[max(0, i - window + 1) : i + 1]),
+                    )
+                    for i in range(len(points))
+                ]
+                losses[r.variant.label] = smooth
+    if losses:
+        paths.append(plot_curves(losses, out / "curve_loss.png", "training loss (smoothed)", "training loss"))
+    return paths
+
+
+def episode_pictures(result: RunResult, bench: Benchmark, split: str, out: Path, count: int = 4) -> list[Path]:
+    """Top-down pictures of a few episodes of one run: successes and failures."""
+    pred = result.run_dir / "predictions" / f"{split}.json"
+    if not pred.exists():
+        return []
+    items = bench.splits[split]
+    checked = validate_submission(read_submission(pred), items, bench.graphs, file=str(pred))
+    episodes = {(e.item_id, e.start_index): e for e in fao_episodes(items) if e.group_index == 0}
+    by_id = {it.instr_id: it for it in items}
+    scored = []
+    for iid, trajs in checked.trajectories.items():
+        for t in trajs:
+            ep = episodes.get((iid, t.start_index))
+            if ep is not None:
+                s = soon_score(bench.graphs.get(ep.scan), by_id[iid], t)
+                scored.append((s.success, ep, t, s))
+    wins = [x for x in scored if x[0]][: count // 2]
+    losses = [x for x in scored if not x[0]][: count - len(wins)]
+    paths = []
+    for k, (ok, ep, t, s) in enumerate(wins + losses):
+        title = f"{result.variant.label} on {split}: episode {ep.episode_id} — {'success' if ok else 'failure'} (NE {s.nav_error:.1f} m, TL {s.trajectory_length:.1f} m)"
+        paths.append(plot_episode(bench.graphs.get(ep.scan), ep, t.path, out / f"episode_{k}.png", title))
+    return paths
+
+
+def write_report(
+    recipe: Recipe,
+    rows: list[dict],
+    results: Sequence[RunResult],
+    bench: Benchmark,
+    splits: Sequence[str],
+    budget: Budget,
+    seeds: int,
+    out: Path,
+    seconds: float,
+) -> tuple[Path, str]:
+    """Write ``report.md``, ``report.json`` and the figures; returns the markdown path and the text table."""
+    ours = table_rows(rows, recipe, splits, with_std=seeds > 1)
+    text_table = format_text_table(ours, recipe, splits)
+    figures = out / "figures"
+    monitor = "val_unseen_house" if "val_unseen_house" in bench.splits else splits[-1]
+    curves = learning_curves(results, figures, monitor)
+    last = [r for r in results if r.variant == recipe.variants[-1] and r.seed == 0]
+    pictures = episode_pictures(last[0], bench, splits[-1], figures) if last else []
+    stats = {name: dataset_stats(items, bench.graphs) for name, items in bench.splits.items()}
+    dataset_figs = plot_dataset_figures(stats, figures / "dataset")
+    data_name = bench.root.name
+    md = [
+        f"# {recipe.title}",
+        "",
+        f"Data: `{bench.root}` ({', '.join(f'{s}: {len(bench.episodes(s))} episodes' for s in splits)}). "
+        f"Budget `{budget.name}`: {budget.iterations} iterations of batch {budget.batch_size} per run; "
+        f"{seeds} seed(s){' (mean ± standard deviation)' if seeds > 1 else ''}. Wall time {seconds / 60:.1f} min.",
+        "",
+        "## soonav",
+        "",
+        format_markdown_table(ours, recipe, splits),
+        "",
+        "## Published (SOON paper; FAO with real images: different data, compare trends only)",
+        "",
+        format_markdown_table(paper_rows(recipe, splits), recipe, splits),
+        "",
+    ]
+    if recipe.name == "table3":
+        md += [f"Official challenge splits (SPEC): {json.dumps(paper.CHALLENGE)}", ""]
+    md += ["## Figures", ""]
+    md += [f"![{p.stem}](figures/{p.relative_to(figures)})" for p in curves + pictures + dataset_figs[:1]]
+    md += ["", "## Dataset", "", "```", format_stats_table(stats), "```", ""]
+    md_path = out / "report.md"
+    write_text(md_path, "\n".join(md))
+    write_json(
+        out / "report.json",
+        {
+            "recipe": recipe.name,
+            "title": recipe.title,
+            "data": str(bench.root),
+            "data_name": data_name,
+            "budget": budget.name,
+            "seeds": seeds,
+            "seconds": seconds,
+            "splits": list(splits),
+            "metrics": list(recipe.metrics),
+            "rows": rows,
+            "runs": [
+                {
+                    "label": r.variant.label,
+                    "seed": r.seed,
+                    "run_dir": str(r.run_dir),
+                    "seconds": r.seconds,
+                    "reused": r.reused,
+                }
+                for r in results
+            ],
+            "paper": {v.label: v.paper for v in recipe.variants},
+            "figures": [str(p) for p in curves + pictures + dataset_figs],
+            "dataset": stats,
+        },
+        indent=1,
+    )
+    return md_path, text_table

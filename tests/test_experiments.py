@@ -1,0 +1,70 @@
+"""The demo pipeline end to end on the tiny preset, and the recipe tables."""
+
+import json
+
+import pytest
+
+from soonav.cli import main
+from soonav.experiments.recipes import RECIPES, TABLE3, get_recipe
+from soonav.experiments.report import cell, format_text_table, paper_rows
+from soonav.experiments.runner import slug
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOONAV_CACHE", str(tmp_path / "cache"))
+    return tmp_path
+
+
+def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
+    out = cache / "demo"
+    assert main(["demo", "--budget", "tiny", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "Expected: about" in text.splitlines()[0]  # says how long up front
+    table = text[text.index("Table 3") :]
+    for label in ("Random", "Speaker-Follower", "RCM", "AuxRN", "GBE w/o GE", "GBE"):
+        assert any(line.startswith(label + " ") for line in table.splitlines()), label
+    for split in ("Val seen instruction", "Val seen house", "Unseen house (test)"):
+        assert split in table
+    report = json.loads((out / "report.json").read_text())
+    assert [r["label"] for r in report["rows"]] == [v.label for v in TABLE3.variants]
+    for row in report["rows"]:
+        for split in report["splits"]:
+            for metric in ("OSR", "SR", "SPL", "SFPL"):
+                v = row["splits"][split][metric]["mean"]
+                assert 0.0 <= v <= 1.0
+    md = (out / "report.md").read_text()
+    assert "Published (SOON paper" in md and "different data" in md
+    figures = [p for p in report["figures"]]
+    assert any("curve_SR" in f for f in figures) and any("episode_0" in f for f in figures)
+    assert any("figure5.png" in f for f in figures)
+    # every run wrote an EvalAI submission per split that validates strictly
+    bench = report["data"]
+    sub = out / "runs" / "gbe-seed0" / "predictions" / "test.json"
+    assert main(["eval", "--strict", "--annotations", f"{bench}/FAO/test.json", "--submission", str(sub)]) == 0
+    # a second run re-uses the finished runs instead of training again
+    assert main(["demo", "--budget", "tiny", "--out", str(out)]) == 0
+    assert capsys.readouterr().out.count("re-used the finished run") == len(TABLE3.variants)
+
+
+def test_recipes_cover_the_papers_tables():
+    assert set(RECIPES) == {"table3", "modalities", "granularity", "r2r"}
+    assert [v.overrides for v in get_recipe("granularity").variants][0] == ("agent.granularity=name",)
+    assert len({v.overrides for v in get_recipe("modalities").variants}) == 4
+    with pytest.raises(Exception, match="unknown recipe"):
+        get_recipe("table9")
+
+
+def test_cells_and_tables():
+    assert cell({"mean": 0.1234, "std": 0.01}, "SR", True) == "12.3±1.0"
+    assert cell({"mean": 5.2, "std": 0.0}, "NE", False) == "5.2"
+    rows = paper_rows(TABLE3, list(TABLE3.splits))
+    assert rows[-1][:5] == ["GBE", "98.6", "98.4", "97.9", "44.2"]
+    text = format_text_table(rows, TABLE3, list(TABLE3.splits))
+    assert "Unseen house (test)" in text.splitlines()[0] and text.splitlines()[1].split()[:4] == [
+        "agent",
+        "OSR",
+        "SR",
+        "SPL",
+    ]
+    assert slug("GBE w/o GE") == "gbe-w-o-ge"
