@@ -21,9 +21,9 @@ from soonav.synth.furnish import Object3D
 from soonav.synth.house import generate_house
 from soonav.synth.project import project_boxes
 from soonav.synth.relations import relations
-from soonav.synth.resolve import Description, Mention, SceneFacts, resolve
+from soonav.synth.resolve import Description, Mention, Relation, SceneFacts, resolve
 from soonav.synth.stats import benchmark_stats
-from soonav.synth.text import render
+from soonav.synth.text import is_plural, region_names, render
 
 TINY = preset_config("tiny")
 
@@ -108,12 +108,13 @@ def test_every_full_description_resolves_to_its_object(houses):
             assert resolve(house, desc, facts) == [desc.obj_id]
             full = render(desc, rng)[4].lower()
             assert full.count(".") <= 3
-            words = [desc.target.category, desc.region, *desc.nearby]
-            words += [v for _, v in desc.target.attributes]
+            words = [desc.target.category, *[v for _, v in desc.target.attributes]]
             words += [r.other.category for r in desc.relations] + [t.category for t in desc.traits]
             for word in words:
                 word = word.replace("#", " ")
                 assert word in full or (word.endswith("f") and word[:-1] in full), (word, full)
+            for kind in (desc.region, *desc.nearby):  # room types may be written as a room noun
+                assert any(noun in full for noun in region_names(kind)), (kind, full)
             n += 1
     assert n >= 20
 
@@ -251,3 +252,129 @@ def test_cli_and_stats(tmp_path, capsys):
     stats = benchmark_stats(tmp_path / "b")
     assert stats["houses"] == 3 and stats["splits"]["train"]["episodes"] > 0
     assert 25 <= stats["words"]["full"] <= 50
+
+
+# --- description quality: a scan for the defects templates are prone to --------------------------------
+
+KNOWN_PLURALS = ("clothes", "towels", "books", "curtains", "shoes", "stairs")
+_REPEAT = re.compile(r"\b(?:the|a|an) ([a-z-]+(?: [a-z-]+)?) (?:in|on|at|inside|of) (?:the|a|an) \1\b", re.I)
+
+_ADJS = r"(?:(?!(?:with|that|has|in|on|of|and|the|to|near|by)\b)[\w-]+,? ){0,4}"  # up to 4 adjectives
+
+
+def _defects(parts: tuple[str, ...], target: str) -> list[str]:
+    """What is wrong with one five-part description of an object named ``target`` (raw name)."""
+    target = target.replace("#", " ")
+    out = []
+    for name, text in zip(("attributes", "relations", "region", "nearby_region", "full"), parts):
+        if not text.strip() or len(text.split()) < 2:
+            out.append(f"{name}: empty")
+            continue
+        if not (text[0].isupper() and text.endswith(".")) or re.search(r"[#{}]|\s[,.]|\.\.|  ", text):
+            out.append(f"{name}: malformed {text!r}")
+        if m := _REPEAT.search(text):
+            out.append(f"{name}: repeated {m.group(0)!r}")
+        if m := re.search(r"\b(\w+) \1\b", text, re.I):
+            out.append(f"{name}: doubled word {m.group(0)!r}")
+        for word in KNOWN_PLURALS:
+            bad = (
+                rf"\b{word} (?:is|was|has|sits|stands)\b",
+                rf"\b(?:a|an|another|one) {_ADJS}{word}\b",
+                rf"\bthere is {_ADJS}{word}\b",
+                rf"\b{word}(?:es|s)\b",
+            )
+            for pattern in bad:
+                if m := re.search(pattern, text, re.I):
+                    out.append(f"{name}: agreement {m.group(0)!r}")
+        if is_plural(target) and name != "nearby_region":
+            if m := re.search(rf"\b(?:it (?:is|stands|can)|{target} is)\b", text, re.I):
+                out.append(f"{name}: singular verb for plural {target!r}: {m.group(0)!r}")
+        if name == "region" and re.search(rf"\bin (?:the|a|an) (?:[\w-]+ )?{target}\b", text, re.I):
+            out.append(f"region: the room is called like the target {text!r}")
+    if len(re.findall(r"[.!?]", parts[4])) > 3:
+        out.append(f"full: more than three sentences {parts[4]!r}")
+    return out
+
+
+@pytest.fixture(scope="module")
+def default_bench(tmp_path_factory) -> Path:
+    return generate_benchmark(tmp_path_factory.mktemp("synth") / "default", preset="default", seed=0, progress=False)
+
+
+def test_generated_descriptions_have_no_known_defects(bench, default_bench):
+    n, problems, rooms = 0, [], set()
+    for root in (bench, default_bench):
+        for split in SPLITS:
+            for item in read_fao(root / "FAO" / f"{split}.json"):
+                for group in item.instructions:
+                    n += 1
+                    problems += [f"{item.scan}/{item.instr_id}: {p}" for p in _defects(group, item.targets[0].obj_name)]
+                    rooms.update(
+                        re.findall(r"\b(powder room|toilet room|half bathroom|stairwell|staircase)\b", group[4])
+                    )
+    assert n > 250
+    assert not problems, "\n".join(problems[:20])
+    assert {"stairwell", "staircase"} & rooms  # the scan covered the rooms that need a room noun
+    assert {"powder room", "toilet room", "half bathroom"} & rooms
+
+
+def test_defect_scan_catches_the_known_defects():
+    ok = ("Small, grey.", "It is on the bed.", "The bed is in the bedroom.", "The bedroom is near a hallway.", "X y.")
+    assert _defects(ok, "bed") == []
+    assert _defects(("a", *ok[1:]), "bed") == ["attributes: empty"]
+    assert any("repeated" in p for p in _defects((*ok[:4], "Find the toilet in the toilet."), "toilet"))
+    assert any("agreement" in p for p in _defects(("The clothes is grey.", *ok[1:]), "clothes"))
+    assert any("agreement" in p for p in _defects((*ok[:4], "Find a folded, grey clothes."), "clothes"))
+    assert _defects((*ok[:4], "Find a tall shelf in the office with three books."), "shelf") == []
+    assert any("singular verb" in p for p in _defects(("It is grey.", *ok[1:]), "clothes"))
+    assert any("called like" in p for p in _defects((ok[0], ok[1], "It is in the toilet.", *ok[3:]), "toilet"))
+    assert any("three" in p for p in _defects((*ok[:4], "A b. C d. E f. G h."), "bed"))
+
+
+def _hand_description(target: str) -> Description:
+    """A target in a toilet room next to another toilet room and the stairs, with plural mentions everywhere."""
+    shelf, towels = Mention("shelf", (("color", "white"),)), Mention("towels")
+    return Description(
+        obj_id="0",
+        target=Mention(target, (("size", "small"), ("color", "grey"))),
+        relations=(
+            Relation("on", shelf),
+            Relation("next to", towels),
+            Relation("left of", shelf),
+            Relation("below", towels),
+        ),
+        region="toilet",
+        floor=1,
+        traits=(Mention("towels", (), 2), Mention("clothes", (("color", "red"),))),
+        nearby=("toilet", "stairs"),
+    )
+
+
+@pytest.mark.parametrize("target", ["clothes", "books", "toilet", "bed"])
+def test_plural_names_and_room_nouns_render_cleanly(target):
+    desc = _hand_description(target)
+    seen = set()
+    for seed in range(60):
+        parts = render(desc, np.random.default_rng(seed))
+        assert _defects(parts, target) == [], parts
+        assert target != "toilet" or "toilet room" not in " ".join(parts)  # no "the toilet in the toilet room"
+        rooms = set(re.findall(r"(?:the|a|another) (powder room|toilet room|half bathroom)", " ".join(parts)))
+        assert len(rooms) == 1, parts  # one noun for the room type throughout a render
+        seen.update(parts)
+    text = " ".join(seen)
+    if is_plural(target):
+        assert re.search(rf"\b(?:They are|{target} are)\b", text) and f"a {target}" not in text
+        assert re.search(rf"\bthere are (?:[\w-]+,? )*{target}\b", text)
+    else:
+        assert re.search(rf"\b(?:It is|{target} is)\b", text) and re.search(
+            rf"\bthere is an? (?:[\w-]+,? )*{target}", text
+        )
+    assert "another white shelf" in text and "other towels" in text and "another towels" not in text
+    assert "two sets of towels" in text and "red clothes" in text and "a red clothes" not in text
+    assert re.search(r"another (?:powder room|half bathroom|toilet room)", text)
+    assert "the stairwell" in text or "the staircase" in text
+
+
+def test_plural_detection():
+    assert all(is_plural(w) for w in ("clothes", "towels", "books", "kitchen#towels", "stairs"))
+    assert not any(is_plural(w) for w in ("glass", "bus", "canvas", "bed", "coffee#table", "tv", "iris"))

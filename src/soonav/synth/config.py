@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 from soonav.errors import SoonavError
 
 #: Bump when the generator's output changes for the same seed and preset.
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 
 @dataclass(frozen=True)

@@ -87,6 +87,8 @@ def describe_target(facts: SceneFacts, k: int, rng: np.random.Generator) -> Desc
     n_attr = 2 if rng.random() < 0.3 else 3
     nearby = sorted(facts.neighbour_kinds[room.index] - {room.kind})
     nearby = [str(n) for n in rng.permutation(nearby)] if nearby else []
+    if not nearby and room.kind in facts.neighbour_kinds[room.index]:
+        nearby = [room.kind]  # only rooms of its own type next to it: "next to another bedroom"
     traits = _trait_options(facts, k, rng)
     desc = Description(
         obj_id=obj.obj_id,

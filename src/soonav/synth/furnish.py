@@ -57,12 +57,13 @@ def _attributes(cat: Category, scale: float, rng: np.random.Generator) -> dict[s
         size = "tall" if "tall" in cat.shapes and rng.random() < 0.5 else "large"
     else:
         size = "medium-sized"
-    return {
-        "color": str(rng.choice(COLORS[cat.palette])),
-        "material": str(rng.choice(MATERIALS[cat.palette])),
-        "size": size,
-        "shape": str(rng.choice(cat.shapes)),
-    }
+    color, material = str(rng.choice(COLORS[cat.palette])), str(rng.choice(MATERIALS[cat.palette]))
+    # no "tall, tall" or "short, tall": a tall/short size takes a shape other than "tall" when there is one
+    shapes = [s for s in cat.shapes if s != "tall"] if size in ("tall", "short") else list(cat.shapes)
+    shape = str(rng.choice(shapes or cat.shapes))
+    if shape == "tall" and size in ("tall", "short"):
+        size = "large" if size == "tall" else "small"
+    return {"color": color, "material": material, "size": size, "shape": shape}
 
 
 _SIDES = ((0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (-1.0, 0.0))  # inward normals of the S, N, W, E walls
