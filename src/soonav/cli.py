@@ -14,6 +14,8 @@ from soonav.errors import SoonavError
 COMMAND_MODULES = (
     "soonav.evaluation.command",
     "soonav.data_command",
+    "soonav.training.command",
+    "soonav.experiments.command",
 )
 
 

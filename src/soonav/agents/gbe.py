@@ -1,0 +1,84 @@
+"""GBE: graph-based exploration (paper section 4, SPEC section 6).
+
+Each step the graph planner adds the current node (its panorama encoding) and its
+neighbours (their candidate encodings, averaged over every sighting) to the node features
+V and the edges E; M = GCN(V, E); the graph output is the mean of M over the current node
+and its neighbours. An LSTM cell carries it over time, cross-modal attention with the
+instruction gives f~, and the action logits cover STOP plus every observed-but-unvisited
+node: ``z_i = w . tanh(W [f~, f_ci])``. Training: ``l1 IL + l2 A2C + l3 GE + L_loc``; GE
+supervises the agent's own sampled trajectory with the exploration teacher (the frontier
+node nearest to a target, STOP at a target).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from soonav.agents.base import LearnedAgent, StepOutput
+from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
+from soonav.agents.graph_planner import GCN, GraphMemory, graph_output, normalised_adjacency
+from soonav.agents.text import Vocab
+from soonav.config import AgentConfig
+from soonav.datasets.episode import Episode
+from soonav.env import Observation, SoonEnv
+
+
+class GBE(LearnedAgent):
+    """The graph planner agent with imitation, A2C and graph-based exploration."""
+
+    name = "gbe"
+    defaults = {"il": 1.0, "rl": 1.0, "ge": 1.0, "loc": 1.0, "aux": 0.0}
+
+    def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
+        super().__init__(config, vocab, feature_dim, angle_dim)
+        h = config.hidden
+        self.cands = CandidateEncoder(feature_dim + angle_dim, h, config.dropout)
+        self.node_proj = nn.Linear(h, h)  # panorama encoding -> node feature space
+        self.gcn = GCN(h, config.gcn_layers)
+        self.cell = nn.LSTMCell(h, h)
+        self.cross = CrossModalAttention(h)
+        self.scorer = ActionScorer(h)
+        self.value_head = nn.Linear(h, 1)
+        self.memory: GraphMemory | None = None
+
+    def reset(self, episodes: list[Episode]) -> None:
+        super().reset(episodes)
+        self.memory = GraphMemory(len(episodes), self.config.hidden, self.device)
+        self.h = self.summary
+        self.c = torch.zeros_like(self.summary)
+
+    def step(self, obs: Observation) -> StepOutput:
+        assert self.memory is not None, "reset() first"
+        pano, cand_feats = self.visual(obs)
+        views = self.views.project(pano)
+        own = torch.tanh(self.node_proj(self.views(views, self.summary)))
+        self.memory.update(~obs.done, obs.node, obs.cand_node, own, self.cands(cand_feats))
+        feats, mask = self.memory.features()
+        m = self.gcn(feats, normalised_adjacency(self.memory.adjacency(), mask))
+        local = torch.from_numpy(self.memory.local()).to(self.device)
+        self.h, self.c = self.cell(graph_output(m, local), (self.h, self.c))
+        state = self.cross(self.h, self.ctx, self.ctx_mask)
+        frontier = torch.from_numpy(self.memory.frontier()).to(self.device)
+        logits = self.scorer(state, feats, frontier)
+        slots = self.memory.slot_nodes()
+        nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), slots], axis=1)
+        return StepOutput(logits, nodes, state, views, self.value_head(state).squeeze(1))
+
+    def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
+        il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
+        explore = self.weight("rl") > 0 or self.weight("ge") > 0
+        sampled = self.rollout(env, episodes, "sample", "explore") if explore else None
+        return self.losses(
+            il=(il,) if il is not None else (),
+            rl=sampled if self.weight("rl") > 0 else None,
+            ge=sampled if self.weight("ge") > 0 else None,
+        )
+
+
+class GBENoGE(GBE):
+    """GBE without graph-based exploration (GE weight 0)."""
+
+    name = "gbe_no_ge"
+    defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 0.0}

@@ -1,0 +1,126 @@
+"""Every agent on the tiny benchmark: a training step lowers the loss, seeds reproduce, GE targets by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from test_training_fixtures import write_tiny_benchmark
+
+from soonav.agents import AGENTS, make_agent
+from soonav.agents.base import map_targets
+from soonav.agents.text import Vocab, build_vocab
+from soonav.config import AgentConfig, FeatureConfig
+from soonav.datasets.episode import Episode, Target
+from soonav.env import EnvConfig, SoonEnv
+from soonav.env.teachers import exploration_teacher
+from soonav.features import ZeroFeatures
+from soonav.training.data import benchmark_features, load_benchmark
+from soonav.training.losses import IGNORE
+
+LEARNED = [n for n in AGENTS if n != "random"]
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory):
+    bench = load_benchmark(str(write_tiny_benchmark(tmp_path_factory.mktemp("bench"))))
+    features = benchmark_features(bench, FeatureConfig())
+    env = SoonEnv(bench.graphs, features, EnvConfig(max_steps=12))
+    episodes = bench.episodes("train")
+    return bench, features, env, episodes, build_vocab(episodes)
+
+
+def _agent(name, setup, **cfg):
+    _, features, env, _, vocab = setup
+    torch.manual_seed(0)
+    return make_agent(name, AgentConfig(hidden=32, dropout=0.0, **cfg), vocab, features.dim, env.config.angle_dim)
+
+
+def _loss(agent, env, batch, seed=1):
+    torch.manual_seed(seed)
+    return agent.rollout_loss(env, batch)
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_one_step_lowers_the_loss_on_a_fixed_batch(name, setup) -> None:
+    _, _, env, episodes, _ = setup
+    agent = _agent(name, setup)
+    batch = episodes[:8]
+    opt = torch.optim.SGD(agent.parameters(), lr=0.02)
+    before, logs = _loss(agent, env, batch)
+    assert np.isfinite(before.item()) and logs["loss"] == pytest.approx(before.item())
+    opt.zero_grad()
+    before.backward()
+    grads = [p.grad for p in agent.parameters() if p.grad is not None]
+    assert grads and any(g.abs().sum() > 0 for g in grads)
+    opt.step()
+    after, _ = _loss(agent, env, batch)
+    assert after.item() < before.item()
+
+
+@pytest.mark.parametrize("name", list(AGENTS))
+def test_seeded_rollouts_are_identical(name, setup) -> None:
+    _, _, env, episodes, _ = setup
+    runs = []
+    for _ in range(2):
+        agent = _agent(name, setup)
+        torch.manual_seed(5)
+        loss, _ = agent.rollout_loss(env, episodes[:6])
+        torch.manual_seed(5)
+        trajs = agent.rollout(env, episodes[:6], "sample").trajectories
+        runs.append((loss.item(), [t.path for t in trajs], [(t.obj_heading, t.obj_elevation) for t in trajs]))
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize("name", list(AGENTS))
+def test_act_gives_valid_nodes_and_directions(name, setup) -> None:
+    _, _, env, episodes, _ = setup
+    agent = _agent(name, setup)
+    agent.eval()
+    obs = env.reset(episodes[:4])
+    agent.reset(episodes[:4])
+    nodes, direction = agent.act(obs)
+    assert nodes.shape == (4,) and direction.shape == (4, 2)
+    for b in range(4):
+        assert nodes[b] == -1 or nodes[b] in obs.cand_node[b] or env.observed(b)[nodes[b]]
+    assert ((direction >= 0) & (direction <= 1)).all()
+    env.step(nodes, direction)  # the environment accepts them
+
+
+def test_modality_switches_zero_the_inputs(setup) -> None:
+    _, _, env, episodes, _ = setup
+    agent = _agent("gbe", setup, use_language=False, use_vision=False)
+    agent.reset(episodes[:2])
+    assert agent.ctx.abs().sum() == 0 and agent.summary.abs().sum() == 0
+    pano, cands = agent.visual(env.reset(episodes[:2]))
+    assert pano.abs().sum() == 0 and cands[..., : agent.feature_dim].abs().sum() == 0
+    assert cands[..., agent.feature_dim :].abs().sum() > 0  # directions are kept
+
+
+def test_ge_teacher_targets_in_gbe_action_space() -> None:
+    """Line v0..v4, target v4, start v2: slots v2, v1, v3; the GE target is v3 (action 3) from v2 and from v1."""
+    from conftest import line_graph
+
+    graph = line_graph(5)
+    env = SoonEnv({"line": graph}, ZeroFeatures(1), EnvConfig(max_steps=10))
+    ep = Episode("e", 0, "line", ("v2", "v3", "v4"), "go to the end", (Target("v4", obj_name="door"),))
+    agent = make_agent("gbe", AgentConfig(hidden=8, dropout=0.0), Vocab(["go"]), 1, env.config.angle_dim)
+    obs = env.reset([ep])
+    agent.reset([ep])
+    out = agent.step(obs)
+    assert out.action_nodes.tolist() == [[-1, 2, 1, 3]]
+    allowed = (out.logits.detach() > -1e8).numpy()
+    assert allowed.tolist() == [[True, False, True, True]]  # STOP, v1, v3 (v2 is visited)
+    assert map_targets(exploration_teacher(env), out.action_nodes, allowed).tolist() == [3]
+    obs, *_ = env.step(np.array([1]))  # walk to v1: frontier v0, v3
+    out = agent.step(obs)
+    assert out.action_nodes.tolist() == [[-1, 2, 1, 3, 0]]
+    allowed = (out.logits.detach() > -1e8).numpy()
+    assert allowed.tolist() == [[True, False, False, True, True]]
+    assert map_targets(exploration_teacher(env), out.action_nodes, allowed).tolist() == [3]  # v3, not v0
+    obs, *_ = env.step(np.array([3]))  # a graph move through v2
+    assert env.trajectories()[0].path == ("v2", "v1", "v2", "v3")
+    out = agent.step(obs)
+    allowed = (out.logits.detach() > -1e8).numpy()
+    assert map_targets(exploration_teacher(env), out.action_nodes, allowed).tolist() == [5]  # v4: slot 4, action 5
+    assert map_targets(np.array([1]), out.action_nodes, allowed).tolist() == [IGNORE]  # visited: not an action

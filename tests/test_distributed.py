@@ -1,0 +1,69 @@
+"""Two CPU ranks (gloo) train a few iterations with DDP and end with identical parameters."""
+
+from __future__ import annotations
+
+import os
+import socket
+from pathlib import Path
+
+import pytest
+import torch
+import torch.multiprocessing as mp
+from test_training_fixtures import write_tiny_benchmark
+
+WORLD = 2
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _rank(rank: int, port: int, bench: str, out: str, agent: str) -> None:
+    os.environ.update(
+        {
+            "RANK": str(rank),
+            "LOCAL_RANK": str(rank),
+            "WORLD_SIZE": str(WORLD),
+            "MASTER_ADDR": "127.0.0.1",
+            "MASTER_PORT": str(port),
+        }
+    )
+    from soonav.config import RunConfig, apply_overrides
+    from soonav.training import distributed
+    from soonav.training.trainer import Trainer
+
+    cfg = apply_overrides(
+        RunConfig(agent_name=agent, data=bench, out=out),
+        [
+            "train.iterations=3",
+            "train.batch_size=3",
+            "train.eval_every=2",
+            "train.progress=false",
+            "train.tensorboard=false",
+            "agent.hidden=32",
+            "env.max_steps=8",
+            "train.lr=1e-2",
+        ],  # fmt: skip
+    )
+    trainer = Trainer(cfg)
+    assert trainer.dist.world == WORLD and trainer.dist.rank == rank
+    trainer.fit()
+    torch.save(trainer.agent.state_dict(), Path(out) / f"params_rank{rank}.pt")
+    distributed.shutdown(trainer.dist)
+
+
+@pytest.mark.parametrize("agent", ["gbe"])
+def test_two_ranks_end_with_identical_parameters(agent: str, tmp_path: Path) -> None:
+    bench = write_tiny_benchmark(tmp_path / "bench")
+    out = tmp_path / "run"
+    out.mkdir()
+    mp.spawn(_rank, args=(_free_port(), str(bench), str(out), agent), nprocs=WORLD, join=True)
+    a = torch.load(out / "params_rank0.pt", weights_only=True)
+    b = torch.load(out / "params_rank1.pt", weights_only=True)
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    initial = torch.load(out / "checkpoints" / "last.pt", weights_only=True)
+    assert initial["step"] == 3
+    assert (out / "metrics.json").exists() and (out / "predictions" / "val_unseen_house.json").exists()

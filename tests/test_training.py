@@ -1,0 +1,125 @@
+"""The trainer on the tiny benchmark: run directory, seeded determinism, exact resume, predict + eval."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from test_training_fixtures import write_tiny_benchmark
+
+from soonav.cli import main
+from soonav.config import RunConfig, apply_overrides
+from soonav.errors import DataError
+from soonav.training.checkpoint import load_checkpoint
+from soonav.training.trainer import EpisodeSampler, Trainer
+
+FAST = ["train.batch_size=4", "train.progress=false", "train.tensorboard=false", "train.lr=1e-3",
+        "agent.hidden=32", "env.max_steps=10", "train.eval_batch_size=16"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def bench_dir(tmp_path_factory) -> Path:
+    return write_tiny_benchmark(tmp_path_factory.mktemp("tiny"))
+
+
+def _config(bench_dir: Path, out: Path, agent: str = "gbe", *extra: str) -> RunConfig:
+    cfg = RunConfig(agent_name=agent, data=str(bench_dir), out=str(out))
+    return apply_overrides(cfg, [*FAST, *extra])
+
+
+def _params(trainer: Trainer) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in trainer.agent.state_dict().items()}
+
+
+def test_run_directory_and_outputs(bench_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    cfg = _config(bench_dir, out, "gbe", "train.iterations=4", "train.eval_every=2", "train.tensorboard=true")
+    final = Trainer(cfg).fit()
+    for name in ("config.json", "vocab.json", "features.json", "train.log", "metrics.json", "DONE"):
+        assert (out / name).exists(), name
+    assert (out / "checkpoints" / "last.pt").exists() and (out / "checkpoints" / "best.pt").exists()
+    assert any((out / "tb").iterdir())
+    assert set(final["splits"]) == {"val_seen_house", "val_unseen_house"}
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert [h["iteration"] for h in metrics["history"]] == [2, 4]
+    for split in ("val_seen_house", "val_unseen_house"):
+        sub = json.loads((out / "predictions" / f"{split}.json").read_text())
+        assert sum(len(e["trajectory"]) for e in sub) == 8
+    state = torch.load(out / "checkpoints" / "last.pt", weights_only=True)  # no pickled code
+    assert state["step"] == 4
+    lines = [json.loads(x) for x in (out / "train.log").read_text().splitlines()]
+    assert [r["iteration"] for r in lines if "loss" in r] == [1, 2, 3, 4]
+
+
+def test_seeded_runs_are_identical(bench_dir: Path, tmp_path: Path) -> None:
+    runs = []
+    for k in range(2):
+        tr = Trainer(_config(bench_dir, tmp_path / f"r{k}", "rcm", "train.iterations=3", "train.eval_every=0"))
+        tr.fit()
+        losses = [json.loads(x).get("loss") for x in (tmp_path / f"r{k}" / "train.log").read_text().splitlines()]
+        runs.append((_params(tr), losses))
+    assert runs[0][1] == runs[1][1]
+    assert all(torch.equal(runs[0][0][k], runs[1][0][k]) for k in runs[0][0])
+
+
+@pytest.mark.parametrize("agent", ["gbe", "auxrn"])
+def test_resume_equals_uninterrupted(agent: str, bench_dir: Path, tmp_path: Path) -> None:
+    common = ["train.eval_every=0", "train.checkpoint_every=3", "agent.dropout=0.1"]
+    whole = Trainer(_config(bench_dir, tmp_path / "whole", agent, "train.iterations=6", *common))
+    whole.fit()
+    first = Trainer(_config(bench_dir, tmp_path / "split", agent, "train.iterations=3", *common))
+    first.fit()
+    resumed = Trainer(_config(bench_dir, tmp_path / "split", agent, "train.iterations=6", *common), resume=True)
+    assert resumed.step == 3
+    resumed.fit()
+    a, b = _params(whole), _params(resumed)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert whole.optimizer.state_dict()["state"].keys() == resumed.optimizer.state_dict()["state"].keys()
+
+
+def test_sampler_epochs_cover_everything_and_resume() -> None:
+    import numpy as np
+
+    s = EpisodeSampler(5, np.random.default_rng(0))
+    assert sorted(s.next(3).tolist() + s.next(2).tolist()) == [0, 1, 2, 3, 4]  # one epoch
+    s.next(1)
+    state, generator = s.state(), dict(s.generator.bit_generator.state)
+    after = s.next(7).tolist()  # crosses an epoch boundary
+    again = EpisodeSampler(5, np.random.default_rng(99))
+    again.load(state)
+    again.generator.bit_generator.state = generator
+    assert again.next(7).tolist() == after
+
+
+def test_cli_train_predict_and_strict_eval(bench_dir: Path, tmp_path: Path, capsys) -> None:
+    run = tmp_path / "cli"
+    assert main(["train", "--agent", "speaker_follower", "--data", str(bench_dir), "--out", str(run),
+                 "train.iterations=2", "train.eval_every=0", *FAST]) == 0  # fmt: skip
+    ann = bench_dir / "FAO" / "val_unseen_house.json"
+    sub = tmp_path / "sub.json"
+    assert main(["predict", "--agent", "speaker_follower", "--checkpoint", str(run), "--annotations", str(ann),
+                 "--out", str(sub)]) == 0  # fmt: skip
+    assert main(["eval", "--annotations", str(ann), "--submission", str(sub), "--strict"]) == 0
+    sub_r = tmp_path / "random.json"
+    assert main(["predict", "--agent", "random", "--annotations", str(ann), "--out", str(sub_r)]) == 0
+    assert main(["eval", "--annotations", str(ann), "--submission", str(sub_r), "--strict"]) == 0
+    data = json.loads(sub.read_text())
+    assert sorted(e["instr_id"] for e in data) == sorted(e["instr_id"] for e in json.loads(ann.read_text()))
+    assert all(len(e["trajectory"]) == 2 for e in data)
+    # a learned agent without a checkpoint, or the wrong agent for a run, is a one-line error
+    assert main(["predict", "--agent", "gbe", "--annotations", str(ann), "--out", str(sub)]) == 2
+    assert (
+        main(["predict", "--agent", "gbe", "--checkpoint", str(run), "--annotations", str(ann), "--out", str(sub)]) == 2
+    )
+    assert "not 'gbe'" in capsys.readouterr().err
+
+
+def test_corrupt_checkpoint_is_a_data_error(tmp_path: Path) -> None:
+    bad = tmp_path / "x.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(DataError, match="x.pt"):
+        load_checkpoint(bad)
+    with pytest.raises(DataError, match="not found"):
+        load_checkpoint(tmp_path / "missing.pt")
