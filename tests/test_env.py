@@ -139,11 +139,19 @@ def test_truncation_after_max_steps():
     assert not trunc[0]
     _, reward, term, trunc, info = env.step([2])
     assert trunc.tolist() == [True] and term.tolist() == [False] and info["ended"][0]
-    assert reward[0] == pytest.approx(1.0)  # no bonus on truncation
+    assert reward[0] == pytest.approx(1.0 + 2.0)  # ends 2 m from the target: the success bonus, as at a stop
     t = env.trajectories()[0]
     assert t.path == ("v0", "v1", "v2") and (t.obj_heading, t.obj_elevation) == (0.3, 0.4)
     _, reward, _, trunc, _ = env.step([3])
     assert reward[0] == 0.0 and env.trajectories()[0].path == ("v0", "v1", "v2")
+
+
+def test_truncation_bonus_can_be_switched_off():
+    env = make_env(line_graph(5), max_steps=1)
+    env.config.bonus_on_truncation = False
+    env.reset([episode("line", "v0", ("v4",))])
+    _, reward, _, trunc, _ = env.step([1])
+    assert trunc[0] and reward[0] == pytest.approx(1.0)
 
 
 def test_mixed_scans_in_one_batch_and_default_direction():
@@ -209,10 +217,10 @@ def _check_contract(real_graphs, features, episodes, max_steps=12):
         assert traj.item_id == ep.item_id and traj.start_index == ep.start_index and traj.path[0] == ep.start
         for a, b in zip(traj.path[:-1], traj.path[1:]):
             assert g.is_edge(a, b), (ep.episode_id, a, b)
-    # summed rewards telescope: start distance - final distance + the stop bonuses
+    # summed rewards telescope: start distance - final distance + the end-of-episode bonus
     final = env.distance_to_target()
     start = np.array([env._to_target[b, env.graph(b).idx(ep.start)] for b, ep in enumerate(episodes)])
-    bonus = np.where(term, np.where(final <= 3.0, 2.0, -2.0), 0.0)
+    bonus = np.where(term | trunc, np.where(final <= 3.0, 2.0, -2.0), 0.0)
     finite = np.isfinite(start)
     np.testing.assert_allclose(rewards.sum(0)[finite], (start - final + bonus)[finite], atol=1e-6)
     return env, trajs

@@ -44,15 +44,18 @@ class EnvConfig:
 
     Reward, per agent and decision: the decrease of the shortest-path distance to the
     nearest target viewpoint (``d_before - d_after``, 0 when the targets are unreachable);
-    on STOP, additionally ``success_reward`` if the agent stands within
-    ``success_distance`` metres (shortest path) of the nearest target, else
-    ``failure_reward``. Truncation (``max_steps`` decisions without STOP) adds no bonus.
+    when the episode ends (STOP, or truncation after ``max_steps`` decisions, where the
+    official metrics score the last viewpoint just the same), additionally
+    ``success_reward`` if the agent stands within ``success_distance`` metres (shortest
+    path) of the nearest target, else ``failure_reward``. With ``bonus_on_truncation``
+    False only STOP earns it, which rewards an unsure agent for never stopping.
     """
 
     max_steps: int = 30
     success_distance: float = 3.0
     success_reward: float = 2.0
     failure_reward: float = -2.0
+    bonus_on_truncation: bool = True
     angle_repeat: int = 32  # angle encoding [sin h, cos h, sin e, cos e] tiled: 4 * angle_repeat channels
     pano: bool = True  # gather the [B, 36, D] panoramas into observations (off for agents that do not use them)
 
@@ -329,10 +332,12 @@ class SoonEnv:
         reward = np.where(active, progress, 0.0)
         stop = active & (actions == STOP)
         success = after <= self.config.success_distance
-        reward += np.where(stop, np.where(success, self.config.success_reward, self.config.failure_reward), 0.0)
         self._steps[active] += 1
+        truncate = active & ~stop & (self._steps >= self.config.max_steps)
+        ends = stop | truncate if self.config.bonus_on_truncation else stop
+        reward += np.where(ends, np.where(success, self.config.success_reward, self.config.failure_reward), 0.0)
         self._terminated |= stop
-        self._truncated |= active & ~stop & (self._steps >= self.config.max_steps)
+        self._truncated |= truncate
         info = {"ended": active & self.done, "distance": after, "hops": self._hops - hops_before}
         return self._observe(), reward, self._terminated.copy(), self._truncated.copy(), info
 
