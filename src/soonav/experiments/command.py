@@ -21,12 +21,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--seeds", type=int, default=1, help="seeds per variant (mean and std reported)")
     b.add_argument("--budget", default="short", choices=sorted(BUDGETS), help="training length per run")
     b.add_argument("--out", default=None, help="output folder (default runs/<recipe>-<data>)")
+    b.add_argument(
+        "--jobs", type=int, default=2, help="runs trained at once (processes; default 2 = this machine's cores)"
+    )
     b.add_argument("overrides", nargs="*", help="config overrides for every run, e.g. agent.hidden=256")
     b.set_defaults(func=run_benchmark)
 
     d = sub.add_parser("demo", help="the main job: GBE and the baselines on generated houses, Table 3")
     d.add_argument("--budget", default="short", choices=sorted(BUDGETS))
     d.add_argument("--out", default="runs/demo")
+    d.add_argument("--jobs", type=int, default=2, help="runs trained at once (processes)")
     d.add_argument("overrides", nargs="*")
     d.set_defaults(func=run_demo, recipe="table3", data="fao-synth", data_root=None, seeds=1)
 
@@ -39,7 +43,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{recipe.name}-{bench_dir.name}")
     bench = load_benchmark(str(bench_dir))
     splits = column_splits(recipe, bench)
-    results = run_recipe(recipe, bench_dir, args.seeds, budget, out, args.overrides)
+    results = run_recipe(recipe, bench_dir, args.seeds, budget, out, args.overrides, jobs=args.jobs)
     rows = summarise(results, recipe, splits)
     md, table = write_report(
         recipe, rows, results, bench, splits, budget, args.seeds, out, time.perf_counter() - started

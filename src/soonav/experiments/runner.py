@@ -103,6 +103,17 @@ def _finished(run_dir: Path, config: RunConfig) -> dict | None:
     return None
 
 
+def _train_job(config_data: dict) -> tuple[dict, list[dict], float]:
+    """Train one run in a worker process (``--jobs``); returns its final metrics, history and seconds."""
+    from soonav.config import from_dict
+    from soonav.training.trainer import Trainer
+
+    t0 = time.perf_counter()
+    trainer = Trainer(from_dict(RunConfig, config_data))
+    final = trainer.fit()
+    return final["splits"], trainer.history, time.perf_counter() - t0
+
+
 def run_recipe(
     recipe: Recipe,
     bench_dir: Path,
@@ -111,35 +122,68 @@ def run_recipe(
     out: Path,
     overrides: Sequence[str] = (),
     log: Callable[[str], None] = print,
+    jobs: int = 1,
 ) -> list[RunResult]:
-    """Train every variant for seeds 0..seeds-1 (re-using identical finished runs) and return the results."""
-    from soonav.training.trainer import Trainer
+    """Train every variant for seeds 0..seeds-1 and return the results in recipe order.
 
+    Identical finished runs are re-used. ``jobs`` > 1 trains that many runs at once in
+    worker processes (one torch thread each; per-run progress bars are then replaced by a
+    line per finished run).
+    """
     bench = load_benchmark(str(bench_dir))
     splits = column_splits(recipe, bench)
-    jobs = [(v, s) for v in recipe.variants for s in range(seeds)]
-    results: list[RunResult] = []
-    started = time.perf_counter()
-    for k, (variant, seed) in enumerate(jobs, 1):
-        config = run_config(variant, seed, bench_dir, out, budget, splits, overrides)
-        run_dir = Path(config.out)
-        elapsed = time.perf_counter() - started
-        eta = f", ETA {_minutes(elapsed / (k - 1) * (len(jobs) - k + 1))}" if k > 1 else ""
-        log(
-            f"[{k}/{len(jobs)}] {variant.label} (seed {seed}): {config.train.iterations} iterations  (elapsed {_minutes(elapsed)}{eta})"
-        )
-        t0 = time.perf_counter()
-        done = _finished(run_dir, config)
+    jobs_list = [(v, s) for v in recipe.variants for s in range(seeds)]
+    parallel = jobs > 1
+    configs = [
+        run_config(v, s, bench_dir, out, budget, splits, [*overrides, *(["train.progress=false"] if parallel else [])])
+        for v, s in jobs_list
+    ]
+    results: dict[int, RunResult] = {}
+    pending = []
+    for k, ((variant, seed), config) in enumerate(zip(jobs_list, configs, strict=True)):
+        done = _finished(Path(config.out), config)
         if done is not None:
-            results.append(
-                RunResult(variant, seed, run_dir, done["final"]["splits"], done.get("history", []), 0.0, True)
+            results[k] = RunResult(
+                variant, seed, Path(config.out), done["final"]["splits"], done.get("history", []), 0.0, True
             )
-            log("    re-used the finished run in " + str(run_dir))
-            continue
-        trainer = Trainer(config, bench=bench)
-        final = trainer.fit()
-        results.append(RunResult(variant, seed, run_dir, final["splits"], trainer.history, time.perf_counter() - t0))
-    return results
+            log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
+        else:
+            pending.append(k)
+    started = time.perf_counter()
+    if not parallel:
+        from soonav.training.trainer import Trainer
+
+        for n, k in enumerate(pending):
+            (variant, seed), config = jobs_list[k], configs[k]
+            elapsed = time.perf_counter() - started
+            eta = f", ETA {_minutes(elapsed / n * (len(pending) - n))}" if n else ""
+            log(
+                f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): {config.train.iterations} iterations  (elapsed {_minutes(elapsed)}{eta})"
+            )
+            t0 = time.perf_counter()
+            trainer = Trainer(config, bench=bench)
+            final = trainer.fit()
+            results[k] = RunResult(
+                variant, seed, Path(config.out), final["splits"], trainer.history, time.perf_counter() - t0
+            )
+    elif pending:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        log(f"training {len(pending)} run(s), {jobs} at a time")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(_train_job, to_dict(configs[k])): k for k in pending}
+            for n, future in enumerate(as_completed(futures), 1):
+                k = futures[future]
+                (variant, seed), config = jobs_list[k], configs[k]
+                final, history, seconds = future.result()
+                results[k] = RunResult(variant, seed, Path(config.out), final, history, seconds)
+                elapsed = time.perf_counter() - started
+                eta = _minutes(elapsed / n * (len(pending) - n))
+                log(
+                    f"[{n}/{len(pending)}] finished {variant.label} (seed {seed}) in {_minutes(seconds)}  (elapsed {_minutes(elapsed)}, ETA {eta})"
+                )
+    return [results[k] for k in range(len(jobs_list))]
 
 
 def _minutes(seconds: float) -> str:

@@ -7,23 +7,23 @@ from dataclasses import dataclass, replace
 from soonav.errors import SoonavError
 
 #: Bump when the generator's output changes for the same seed and preset.
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 
 
 @dataclass(frozen=True)
 class SynthConfig:
     """How big the houses are, how many targets each split gets, and the FAO protocol."""
 
-    houses: int = 24
+    houses: int = 32
     floor_weights: tuple[float, float, float] = (0.25, 0.45, 0.30)  # 1, 2 or 3 storeys
     width: tuple[float, float] = (9.0, 13.0)  # footprint (m)
     depth: tuple[float, float] = (11.0, 16.0)
     max_room_area: float = 26.0
-    unseen_share: float = 0.34  # houses held out, halved between val_unseen_house and test
-    train_targets: int = 9  # per train house
+    unseen_share: float = 0.375  # houses held out, halved between val_unseen_house and test
+    train_targets: int = 20  # per train house
     val_seen_house_targets: int = 2  # new objects per train house
-    unseen_targets: int = 9  # per unseen house
-    val_seen_instrs_share: float = 0.2  # share of train items re-used with new starts
+    unseen_targets: int = 8  # per unseen house
+    val_seen_instrs_share: float = 0.1  # share of train items re-used with new starts
     starts: int = 10  # start points per item
     groups: int = 1  # instruction groups (paraphrases) per item
     visibility_radius: float = 4.0  # objects annotated from viewpoints in the same room within this
