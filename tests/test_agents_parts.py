@@ -157,3 +157,30 @@ def test_config_overrides_and_round_trip() -> None:
         apply_overrides(RunConfig(), ["train.iterations=many"])
     with pytest.raises(ConfigError, match="granularity"):
         apply_overrides(RunConfig(), ["agent.granularity=words"])
+
+
+def test_candidate_positions_are_where_the_candidates_are(tmp_path) -> None:
+    from test_training_fixtures import write_tiny_benchmark
+
+    from soonav.agents.gbe import candidate_positions
+    from soonav.config import FeatureConfig
+    from soonav.env import EnvConfig, SoonEnv
+    from soonav.training.data import benchmark_features, load_benchmark
+
+    bench = load_benchmark(str(write_tiny_benchmark(tmp_path)))
+    env = SoonEnv(bench.graphs, benchmark_features(bench, FeatureConfig()), EnvConfig())
+    obs = env.reset(bench.episodes("train")[:4])
+    for _ in range(3):
+        cp = candidate_positions(obs)
+        for b in range(len(obs)):
+            m = obs.cand_mask[b]
+            assert np.allclose(cp[b][m], env.graph(b).positions[obs.cand_node[b][m]], atol=1e-6)
+        obs, *_ = env.step(np.where(obs.cand_mask[:, 0], obs.cand_node[:, 0], -1))
+
+
+def test_travel_distances_from_the_current_node() -> None:
+    mem = GraphMemory(batch=1, hidden=1)
+    feat = torch.zeros(1, 2, 1)
+    mem.update(np.array([True]), np.array([0]), np.array([[1, 2]]), torch.zeros(1, 1), feat,
+               np.array([[0.0, 0.0, 0.0]]), np.array([[[3.0, 4.0, 0.0], [0.0, 1.0, 0.0]]]))  # fmt: skip
+    assert np.allclose(mem.travel(), [[0.0, 5.0, 1.0]])

@@ -1,6 +1,7 @@
 """The demo pipeline end to end on the tiny preset, and the recipe tables."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -40,7 +41,8 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     assert any("figure5.png" in f for f in figures)
     # every run wrote an EvalAI submission per split that validates strictly
     bench = report["data"]
-    sub = out / "runs" / "gbe-seed0" / "predictions" / "test.json"
+    gbe_run = next(r["run_dir"] for r in report["runs"] if r["label"] == "GBE")
+    sub = Path(gbe_run) / "predictions" / "test.json"
     assert main(["eval", "--strict", "--annotations", f"{bench}/FAO/test.json", "--submission", str(sub)]) == 0
     # a second run re-uses the finished runs instead of training again
     assert main(["demo", "--budget", "tiny", "--out", str(out)]) == 0

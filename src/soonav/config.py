@@ -69,6 +69,7 @@ class TrainConfig:
     eval_every: int = 500
     eval_splits: tuple[str, ...] = ()  # empty: every split but train
     eval_max_episodes: int = 0  # 0: all episodes of each split
+    final_eval_max_episodes: int = 0  # final evaluation: 0 = every episode, else this many spread over the split
     eval_batch_size: int = 64
     best_metric: str = "val_unseen_house/SFPL"
     checkpoint_every: int = 500

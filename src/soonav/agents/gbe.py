@@ -3,9 +3,13 @@
 Each step the graph planner adds the current node (its panorama encoding) and its
 neighbours (their candidate encodings, averaged over every sighting) to the node features
 V and the edges E; M = GCN(V, E); the graph output is the mean of M over the current node
-and its neighbours. An LSTM cell carries it over time, cross-modal attention with the
+and its neighbours. An LSTM cell carries it over time (its input also holds the current
+panorama encoding, which the neighbour average would otherwise dilute: it is what STOP rests on), cross-modal attention with the
 instruction gives f~, and the action logits cover STOP plus every observed-but-unvisited
-node: ``z_i = w . tanh(W [f~, f_ci])``. Training: ``l1 IL + l2 A2C + l3 GE + L_loc``; GE
+node: ``z_i = w . tanh(W [f~, f_ci + e(d_i)])``, where ``e(d_i)`` embeds the straight-line
+distance from the current node to node ``i`` (known from GPS and the candidates' direction
+and distance; without it the planner cannot tell a neighbour from a node across the house,
+and every jump counts in the trajectory length). Training: ``l1 IL + l2 A2C + l3 GE + L_loc``; GE
 supervises the agent's own sampled trajectory with the exploration teacher (the frontier
 node nearest to a target, STOP at a target).
 """
@@ -25,6 +29,17 @@ from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
 
 
+def candidate_positions(obs: Observation) -> np.ndarray:
+    """Where each candidate is ``[B, K, 3]``: the agent's position plus the candidate's distance along
+    its direction (absolute heading = agent heading + relative heading)."""
+    heading = obs.heading[:, None] + obs.cand_heading
+    elevation = obs.cand_elevation
+    direction = np.stack(
+        [np.sin(heading) * np.cos(elevation), np.cos(heading) * np.cos(elevation), np.sin(elevation)], axis=2
+    )
+    return obs.position[:, None, :] + obs.cand_distance[:, :, None] * direction
+
+
 class GBE(LearnedAgent):
     """The graph planner agent with imitation, A2C and graph-based exploration."""
 
@@ -37,9 +52,10 @@ class GBE(LearnedAgent):
         self.cands = CandidateEncoder(feature_dim + angle_dim, h, config.dropout)
         self.node_proj = nn.Linear(h, h)  # panorama encoding -> node feature space
         self.gcn = GCN(h, config.gcn_layers)
-        self.cell = nn.LSTMCell(h, h)
+        self.cell = nn.LSTMCell(2 * h, h)  # input: graph output and the current panorama encoding
         self.cross = CrossModalAttention(h)
         self.scorer = ActionScorer(h)
+        self.travel = nn.Linear(2, h)  # frontier distance features -> node feature space
         self.value_head = nn.Linear(h, 1)
         self.memory: GraphMemory | None = None
 
@@ -54,14 +70,17 @@ class GBE(LearnedAgent):
         pano, cand_feats = self.visual(obs)
         views = self.views.project(pano)
         own = torch.tanh(self.node_proj(self.views(views, self.summary)))
-        self.memory.update(~obs.done, obs.node, obs.cand_node, own, self.cands(cand_feats))
+        self.memory.update(
+            ~obs.done, obs.node, obs.cand_node, own, self.cands(cand_feats), obs.position, candidate_positions(obs)
+        )
         feats, mask = self.memory.features()
         m = self.gcn(feats, normalised_adjacency(self.memory.adjacency(), mask))
         local = torch.from_numpy(self.memory.local()).to(self.device)
-        self.h, self.c = self.cell(graph_output(m, local), (self.h, self.c))
+        self.h, self.c = self.cell(torch.cat([graph_output(m, local), own], dim=1), (self.h, self.c))
         state = self.cross(self.h, self.ctx, self.ctx_mask)
         frontier = torch.from_numpy(self.memory.frontier()).to(self.device)
-        logits = self.scorer(state, feats, frontier)
+        d = torch.from_numpy(self.memory.travel()).to(self.device, torch.float32).unsqueeze(2)
+        logits = self.scorer(state, feats + self.travel(torch.cat([d / 10.0, 1.0 / (1.0 + d)], dim=2)), frontier)
         slots = self.memory.slot_nodes()
         nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), slots], axis=1)
         return StepOutput(logits, nodes, state, views, self.value_head(state).squeeze(1))

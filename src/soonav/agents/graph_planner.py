@@ -49,6 +49,7 @@ class GraphMemory:
         self.vis_feat = torch.zeros(batch, 0, hidden, device=self.device)
         self.current = np.zeros(batch, dtype=np.int64)
         self.neighbours = np.zeros((batch, 0), dtype=bool)
+        self.position = np.zeros((batch, 0, 3), dtype=np.float64)  # where each slot's node is (when known)
 
     @property
     def size(self) -> int:
@@ -65,6 +66,7 @@ class GraphMemory:
         self.visited = np.concatenate([self.visited, np.zeros((self.batch, extra), dtype=bool)], 1)
         self.count = np.concatenate([self.count, np.zeros((self.batch, extra), dtype=np.float32)], 1)
         self.neighbours = np.concatenate([self.neighbours, np.zeros((self.batch, extra), dtype=bool)], 1)
+        self.position = np.concatenate([self.position, np.zeros((self.batch, extra, 3))], 1)
         adj = np.zeros((self.batch, cap, cap), dtype=np.float32)
         adj[:, :old, :old] = self.adj
         self.adj = adj
@@ -88,14 +90,21 @@ class GraphMemory:
         cand_node: np.ndarray,
         pano: torch.Tensor,
         cands: torch.Tensor,
+        position: np.ndarray | None = None,
+        cand_position: np.ndarray | None = None,
     ) -> None:
-        """Add the current nodes (visited, feature ``pano [B, H]``) and their candidates (``cands [B, K, H]``)."""
+        """Add the current nodes (visited, feature ``pano [B, H]``) and their candidates (``cands [B, K, H]``).
+
+        ``position [B, 3]`` and ``cand_position [B, K, 3]`` (optional) record where the nodes are.
+        """
         cur_b, cur_s, obs_b, obs_s, obs_k = [], [], [], [], []
         self.neighbours[:] = False
         for b in np.flatnonzero(active):
             s0 = self._slot(b, int(node[b]))
             self.current[b] = s0
             self.visited[b, s0] = True
+            if position is not None:
+                self.position[b, s0] = position[b]
             cur_b.append(b)
             cur_s.append(s0)
             for k, c in enumerate(cand_node[b]):
@@ -105,6 +114,8 @@ class GraphMemory:
                 self.adj[b, s0, s] = self.adj[b, s, s0] = 1.0
                 self.count[b, s] += 1.0
                 self.neighbours[b, s] = True
+                if cand_position is not None:
+                    self.position[b, s] = cand_position[b, k]
                 obs_b.append(b)
                 obs_s.append(s)
                 obs_k.append(k)
@@ -140,6 +151,12 @@ class GraphMemory:
         mask = self.neighbours[:, :n].copy()
         mask[np.arange(self.batch), self.current] = True
         return mask
+
+    def travel(self) -> np.ndarray:
+        """Straight-line distance (m) from the current node to every slot ``[B, N]``."""
+        n = self.size
+        here = self.position[np.arange(self.batch), self.current][:, None, :]
+        return np.linalg.norm(self.position[:, :n] - here, axis=2)
 
     def slot_nodes(self) -> np.ndarray:
         """Graph node index of every slot ``[B, N]`` (-1 for padding)."""

@@ -31,6 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--budget", default="short", choices=sorted(BUDGETS))
     d.add_argument("--out", default="runs/demo")
     d.add_argument("--jobs", type=int, default=2, help="runs trained at once (processes)")
+    d.add_argument("--runs", default=None, help="where runs live (default <out>/runs)")
     d.add_argument("overrides", nargs="*")
     d.set_defaults(func=run_demo, recipe="table3", data="fao-synth", data_root=None, seeds=1)
 
@@ -43,7 +44,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
     out = Path(args.out or f"runs/{recipe.name}-{bench_dir.name}")
     bench = load_benchmark(str(bench_dir))
     splits = column_splits(recipe, bench)
-    results = run_recipe(recipe, bench_dir, args.seeds, budget, out, args.overrides, jobs=args.jobs)
+    runs = Path(args.runs) if args.runs else out / "runs"
+    results = run_recipe(recipe, bench_dir, args.seeds, budget, runs, args.overrides, jobs=args.jobs)
     rows = summarise(results, recipe, splits)
     md, table = write_report(
         recipe, rows, results, bench, splits, budget, args.seeds, out, time.perf_counter() - started

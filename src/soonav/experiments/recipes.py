@@ -32,7 +32,11 @@ class Recipe:
 
 @dataclass(frozen=True)
 class Budget:
-    """How long each run trains (and on which generated preset when the data is fao-synth)."""
+    """How long each run trains (and on which generated preset when the data is fao-synth).
+
+    Budgets train with Adam at 1e-3, for every agent alike: at the paper's RMSProp 1e-4
+    (the trainer's default) runs this short learn next to nothing.
+    """
 
     name: str
     synth_preset: str
@@ -45,6 +49,8 @@ class Budget:
     def overrides(self) -> tuple[str, ...]:
         """Trainer overrides for this budget."""
         return (
+            "train.optimizer=adam",
+            "train.lr=1e-3",
             f"train.iterations={self.iterations}",
             f"train.batch_size={self.batch_size}",
             f"train.eval_every={self.eval_every}",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -70,46 +72,56 @@ def run_config(
     variant: Variant,
     seed: int,
     bench_dir: Path,
-    out: Path,
+    runs: Path,
     budget: Budget,
     splits: Sequence[str],
     overrides: Sequence[str],
 ) -> RunConfig:
-    """The training config of one (variant, seed)."""
-    config = RunConfig(
-        agent_name=variant.agent, data=str(bench_dir), out=str(out / "runs" / f"{slug(variant.label)}-seed{seed}")
-    )
+    """The training config of one (variant, seed), in ``runs/<agent>-<config digest>-seed<k>``.
+
+    Every run validates on every split (the same run serves every recipe that contains it:
+    GBE with full descriptions and both modalities is one run for table3, modalities and
+    granularity); checkpoints are selected on val_unseen_house, never on test.
+    """
+    config = RunConfig(agent_name=variant.agent, data=str(bench_dir))
     monitor = "val_unseen_house" if "val_unseen_house" in splits else splits[-1]
     items = [
         *budget.overrides(),
         f"train.seed={seed}",
-        f"train.eval_splits={','.join(dict.fromkeys([*splits, monitor]))}",
         f"train.best_metric={monitor}/SPL",
         *variant.overrides,
         *overrides,
     ]
     if variant.agent == "random":
         items.append("train.iterations=0")
-    return apply_overrides(config, items)
+    apply_overrides(config, items)
+    digest = hashlib.sha1(json.dumps(to_dict(config), sort_keys=True).encode()).hexdigest()[:8]
+    config.out = str(runs / f"{variant.agent}-{digest}-seed{seed}")
+    return config
 
 
 def _finished(run_dir: Path, config: RunConfig) -> dict | None:
     """The metrics of an identical finished run in ``run_dir`` (re-used instead of retraining)."""
     try:
-        if (run_dir / "DONE").exists() and read_json(run_dir / "config.json") == to_dict(config):
-            return read_json(run_dir / "metrics.json")
+        if (run_dir / "DONE").exists():
+            saved, wanted = read_json(run_dir / "config.json"), to_dict(config)
+            saved["train"]["progress"] = wanted["train"]["progress"]  # display only
+            if saved == wanted:
+                return read_json(run_dir / "metrics.json")
     except Exception:  # an unreadable earlier run is simply trained again
         return None
     return None
 
 
-def _train_job(config_data: dict) -> tuple[dict, list[dict], float]:
+def _train_job(config_data: dict, quiet: bool = False) -> tuple[dict, list[dict], float]:
     """Train one run in a worker process (``--jobs``); returns its final metrics, history and seconds."""
     from soonav.config import from_dict
     from soonav.training.trainer import Trainer
 
     t0 = time.perf_counter()
-    trainer = Trainer(from_dict(RunConfig, config_data))
+    config = from_dict(RunConfig, config_data)
+    config.train.progress = not quiet  # not part of the run's identity: set after the digest
+    trainer = Trainer(config)
     final = trainer.fit()
     return final["splits"], trainer.history, time.perf_counter() - t0
 
@@ -119,25 +131,22 @@ def run_recipe(
     bench_dir: Path,
     seeds: int,
     budget: Budget,
-    out: Path,
+    runs: Path,
     overrides: Sequence[str] = (),
     log: Callable[[str], None] = print,
     jobs: int = 1,
 ) -> list[RunResult]:
     """Train every variant for seeds 0..seeds-1 and return the results in recipe order.
 
-    Identical finished runs are re-used. ``jobs`` > 1 trains that many runs at once in
-    worker processes (one torch thread each; per-run progress bars are then replaced by a
-    line per finished run).
+    Identical finished runs under ``runs`` are re-used. ``jobs`` > 1 trains that many runs
+    at once in worker processes (one torch thread each; per-run progress bars are then
+    replaced by a line per finished run).
     """
     bench = load_benchmark(str(bench_dir))
     splits = column_splits(recipe, bench)
     jobs_list = [(v, s) for v in recipe.variants for s in range(seeds)]
     parallel = jobs > 1
-    configs = [
-        run_config(v, s, bench_dir, out, budget, splits, [*overrides, *(["train.progress=false"] if parallel else [])])
-        for v, s in jobs_list
-    ]
+    configs = [run_config(v, s, bench_dir, runs, budget, splits, overrides) for v, s in jobs_list]
     results: dict[int, RunResult] = {}
     pending = []
     for k, ((variant, seed), config) in enumerate(zip(jobs_list, configs, strict=True)):
@@ -172,7 +181,7 @@ def run_recipe(
 
         log(f"training {len(pending)} run(s), {jobs} at a time")
         with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_train_job, to_dict(configs[k])): k for k in pending}
+            futures = {pool.submit(_train_job, to_dict(configs[k]), True): k for k in pending}
             for n, future in enumerate(as_completed(futures), 1):
                 k = futures[future]
                 (variant, seed), config = jobs_list[k], configs[k]

@@ -197,6 +197,9 @@ class Trainer:
             episodes = self.bench.episodes(split)
             if not final and t.eval_max_episodes > 0:
                 episodes = episodes[: t.eval_max_episodes]
+            elif final and 0 < t.final_eval_max_episodes < len(episodes):
+                picks = np.linspace(0, len(episodes) - 1, t.final_eval_max_episodes).round().astype(int)
+                episodes = [episodes[i] for i in picks]  # spread over every item of the split
             mine = distributed.shard(episodes, self.dist)
             desc = f"eval {split}" if self.dist.main and t.progress else None
             trajs = run_agent(self.agent, self.env, mine, t.eval_batch_size, desc)
