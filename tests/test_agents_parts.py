@@ -35,7 +35,7 @@ def test_granularity_texts() -> None:
     ep = _episode()
     assert instruction_text(ep, "name") == "dining chair"
     assert instruction_text(ep, "name_attr_rel") == "dining chair . a red chair . near the lamp"
-    assert instruction_text(ep, "region") == "dining chair . a red chair . near the lamp . in the kitchen . by the hall"
+    assert instruction_text(ep, "region") == "dining chair . a red chair . near the lamp . in the kitchen"
     assert instruction_text(ep, "full") == "find the red chair"
     with pytest.raises(Exception, match="granularity"):
         instruction_text(ep, "everything")

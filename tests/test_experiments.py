@@ -47,6 +47,11 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     # a second run re-uses the finished runs instead of training again
     assert main(["demo", "--budget", "tiny", "--out", str(out)]) == 0
     assert capsys.readouterr().out.count("re-used the finished run") == len(TABLE3.variants)
+    # another recipe sharing the runs folder re-uses the identical GBE run (both modalities on)
+    args = ["benchmark", "modalities", "--budget", "tiny", "--runs", str(out / "runs"), "--out", str(cache / "mod")]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert text.count("re-used the finished run") == 1 and "vision on, language on" in text
 
 
 def test_recipes_cover_the_papers_tables():

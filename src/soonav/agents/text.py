@@ -33,8 +33,8 @@ def object_name(episode: Episode) -> str:
 def instruction_text(episode: Episode, granularity: str = "full") -> str:
     """The text an agent reads at a granularity (paper's ablation).
 
-    ``name``: the object name; ``name_attr_rel``: + attributes and relations;
-    ``region``: + region and nearby region; ``full``: the full description.
+    ``name`` (1): the object name; ``name_attr_rel`` (1+2): + attributes and relations;
+    ``region`` (1+2+3): + the region part; ``full`` (4): the full description (Table 5).
     Episodes without parts (R2R) always give their instruction.
     """
     if granularity not in GRANULARITIES:
@@ -45,7 +45,7 @@ def instruction_text(episode: Episode, granularity: str = "full") -> str:
     if granularity in ("name_attr_rel", "region"):
         pieces += [episode.part("attributes"), episode.part("relations")]
     if granularity == "region":
-        pieces += [episode.part("region"), episode.part("nearby_region")]
+        pieces.append(episode.part("region"))
     return " . ".join(p for p in pieces if p)
 
 

@@ -25,6 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--jobs", type=int, default=2, help="runs trained at once (processes; default 2 = this machine's cores)"
     )
     b.add_argument("overrides", nargs="*", help="config overrides for every run, e.g. agent.hidden=256")
+    b.add_argument(
+        "--runs", default=None, help="where runs live (default <out>/runs); share it across recipes to re-use runs"
+    )
     b.set_defaults(func=run_benchmark)
 
     d = sub.add_parser("demo", help="the main job: GBE and the baselines on generated houses, Table 3")
