@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from shapely.geometry import Point, Polygon
@@ -127,32 +127,16 @@ def soon_score(graph: NavGraph, item: FaoItem, trajectory: Trajectory) -> Episod
 
 
 def r2r_score(graph: NavGraph, episode: Episode, path: Sequence[str]) -> EpisodeScore:
-    """R2R metrics for one trajectory: the goal is the reference path's end."""
-    idx = [graph.idx(v) for v in path]
-    if not idx:
-        raise DataError("empty trajectory", item=episode.episode_id, field="path")
-    goal = graph.idx(episode.goal)
-    start = graph.idx(episode.start)
-    ne = float(graph.dist[idx[-1], goal])
-    oe = float(graph.dist[idx, goal].min())
-    tl = float(sum(graph.dist[a, b] for a, b in zip(idx[:-1], idx[1:], strict=False)))
-    shortest = float(graph.dist[start, goal])
-    success = float(ne < SUCCESS_DISTANCE)
-    return EpisodeScore(
-        item_id=episode.episode_id,
-        start_index=episode.start_index,
-        nav_error=ne,
-        oracle_error=oe,
-        trajectory_length=tl,
-        shortest_length=shortest,
-        steps=len(idx) - 1,
-        success=success,
-        oracle_success=float(oe < SUCCESS_DISTANCE),
-        spl=success * shortest / max(shortest, tl, 0.01),
-        loc_success=0.0,
-        sfpl=0.0,
-        goal_progress=shortest - ne,
-    )
+    """R2R metrics for one trajectory (the goal is the reference path's end).
+
+    The SOON rules with a single target at the goal and no polygon are exactly the R2R
+    metrics (NE, OSR, SR, SPL, TL), so this is :func:`soon_score` on that item.
+    """
+    if not path or path[0] != episode.start:
+        raise DataError("a trajectory must begin at the episode's start", item=episode.episode_id, field="path")
+    item = FaoItem(episode.episode_id, episode.scan, (episode.path,), (), (Target(episode.goal),))
+    score = soon_score(graph, item, Trajectory(episode.episode_id, tuple(path)))
+    return replace(score, start_index=episode.start_index)
 
 
 def missing_score(item: FaoItem, start_index: int) -> EpisodeScore:
