@@ -15,7 +15,6 @@ import numpy as np
 from soonav.config import RunConfig, apply_overrides, to_dict
 from soonav.experiments.recipes import Budget, Recipe, Variant
 from soonav.io import read_json
-from soonav.paths import data_root
 from soonav.training.data import Benchmark, load_benchmark, resolve_benchmark
 
 #: A column split that a benchmark may lack, and what stands in for it (fao-reverie has no test split).
@@ -36,17 +35,8 @@ class RunResult:
 
 
 def resolve_data(recipe: Recipe, data: str, budget: Budget, root: str | None = None) -> Path:
-    """The benchmark folder a recipe runs on (generated or built on first use)."""
-    spec = recipe.data or data
-    if spec == "fao-synth":
-        from soonav.synth import ensure_benchmark
-
-        return Path(ensure_benchmark(preset=budget.synth_preset))
-    if spec == "r2r":
-        from soonav.datasets.build import ensure_r2r
-
-        return ensure_r2r(data_root(root))
-    return resolve_benchmark(spec, root)
+    """The benchmark folder a recipe runs on (its own data if it names one; generated or built on first use)."""
+    return resolve_benchmark(recipe.data or data, root, synth_preset=budget.synth_preset)
 
 
 def column_splits(recipe: Recipe, bench: Benchmark) -> list[str]:

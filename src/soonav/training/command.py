@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "Under torchrun --nproc_per_node N the same command trains with DistributedDataParallel.",
     )
     train.add_argument("--agent", required=True, choices=sorted(AGENTS))
-    train.add_argument("--data", default="fao-synth", help="fao-synth, fao-reverie or a benchmark folder")
+    train.add_argument("--data", default="fao-synth", help="fao-synth, fao-reverie, r2r or a benchmark folder")
     train.add_argument("--data-root", default="", help="real-data root (fao-reverie)")
     train.add_argument("--out", default="", help="run directory (default runs/<agent>-<data>-seed<seed>)")
     train.add_argument("--device", default=None, help="cpu or cuda (same as train.device=...)")

@@ -21,19 +21,23 @@ from soonav.scenes.mp3d import GraphStore
 
 #: Preferred split order (others follow alphabetically).
 SPLIT_ORDER = ("train", "val_seen_instrs", "val_seen_house", "val_unseen_house", "test")
-NAMED = ("fao-synth", "fao-reverie")
+NAMED = ("fao-synth", "fao-reverie", "r2r")
 
 
-def resolve_benchmark(spec: str, root: str | os.PathLike | None = None) -> Path:
-    """The folder of a named benchmark (built on first use) or of a benchmark path."""
+def resolve_benchmark(spec: str, root: str | os.PathLike | None = None, synth_preset: str = "default") -> Path:
+    """The folder of a named benchmark (generated or built on first use) or of a benchmark path."""
     if spec == "fao-synth":
         from soonav.synth import ensure_benchmark
 
-        return Path(ensure_benchmark())
+        return Path(ensure_benchmark(preset=synth_preset))
     if spec == "fao-reverie":
         from soonav.datasets.build import ensure_fao_reverie
 
         return Path(ensure_fao_reverie(data_root(root)))
+    if spec == "r2r":
+        from soonav.datasets.build import ensure_r2r
+
+        return Path(ensure_r2r(data_root(root)))
     path = Path(spec)
     if not (path / "FAO").is_dir():
         raise DataError(f"not a benchmark name ({', '.join(NAMED)}) nor a folder with FAO/<split>.json", file=spec)
