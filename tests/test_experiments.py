@@ -75,3 +75,12 @@ def test_cells_and_tables():
         "SPL",
     ]
     assert slug("GBE w/o GE") == "gbe-w-o-ge"
+
+
+def test_overrides_may_follow_options(cache, capsys):
+    # the override reaches the run config (and a bad value is a one-line error naming the key)
+    args = ["benchmark", "table3", "--budget", "tiny", "--out", str(cache / "o"), "agent.hidden=abc"]
+    assert main(args) == 2
+    assert "agent.hidden" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["data", "check", "stray"])

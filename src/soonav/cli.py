@@ -31,7 +31,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run a command; user errors print one line and exit with code 2."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    # dotted overrides may follow options (argparse binds a trailing positional list only once)
+    if (
+        extra
+        and isinstance(getattr(args, "overrides", None), list)
+        and all("=" in a and not a.startswith("-") for a in extra)
+    ):
+        args.overrides.extend(extra)
+    elif extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return int(args.func(args) or 0)
     except SoonavError as exc:
