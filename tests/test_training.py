@@ -123,3 +123,17 @@ def test_corrupt_checkpoint_is_a_data_error(tmp_path: Path) -> None:
         load_checkpoint(bad)
     with pytest.raises(DataError, match="not found"):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_final_evaluation_subset_spreads_over_the_split(bench_dir: Path, tmp_path: Path) -> None:
+    cfg = _config(bench_dir, tmp_path / "run", "random", "train.iterations=0", "train.final_eval_max_episodes=3")
+    trainer = Trainer(cfg)
+    final = trainer.fit()
+    for split, metrics in final["splits"].items():
+        total = len(trainer.bench.episodes(split))
+        assert metrics["count"] == min(3, total), split
+    split = trainer.bench.eval_splits[0]
+    sub = json.loads((tmp_path / "run" / "predictions" / f"{split}.json").read_text())
+    items = {e["instr_id"] for e in sub}
+    if len(trainer.bench.episodes(split)) > 3 and len(trainer.bench.splits[split]) > 1:
+        assert len(items) > 1  # spread over items, not the first item's starts
