@@ -8,7 +8,6 @@ import pytest
 from soonav.cli import main
 from soonav.experiments.recipes import RECIPES, TABLE3, get_recipe
 from soonav.experiments.report import cell, format_text_table, paper_rows
-from soonav.experiments.runner import slug
 
 
 @pytest.fixture
@@ -74,7 +73,6 @@ def test_cells_and_tables():
         "SR",
         "SPL",
     ]
-    assert slug("GBE w/o GE") == "gbe-w-o-ge"
 
 
 def test_overrides_may_follow_options(cache, capsys):

@@ -53,11 +53,6 @@ def column_splits(recipe: Recipe, bench: Benchmark) -> list[str]:
     return out
 
 
-def slug(text: str) -> str:
-    """A file-name-safe version of a label."""
-    return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-").replace("--", "-")
-
-
 def run_config(
     variant: Variant,
     seed: int,
