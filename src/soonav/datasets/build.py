@@ -11,8 +11,6 @@ of train instructions with new start points), ``val_seen_house`` (REVERIE val_se
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 import time
 import zlib
 from collections import Counter
@@ -28,7 +26,7 @@ from soonav.datasets.fao import write_fao
 from soonav.datasets.sampling import nearest_target_distance, reference_path, sample_start
 from soonav.datasets.stats import summary
 from soonav.errors import DataError
-from soonav.io import read_json, write_json
+from soonav.io import read_json, staged_dir, write_json
 from soonav.paths import cache_dir, connectivity_dir, objects_dir
 from soonav.scenes.graph import NavGraph
 from soonav.scenes.mp3d import GraphStore
@@ -309,19 +307,8 @@ def ensure_built(final: Path, build: Callable[[], BuildResult]) -> Path:
     """``final`` if it holds a complete build, else ``build()`` written to a temporary folder and renamed there."""
     if (final / "benchmark.json").exists():
         return final
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
-    try:
-        write_benchmark(build(), tmp)
-        if final.exists() and not (final / "benchmark.json").exists():
-            shutil.rmtree(final)  # a stale, incomplete earlier attempt
-        os.rename(tmp, final)
-    except OSError:
-        if not (final / "benchmark.json").exists():
-            raise
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+    with staged_dir(final) as stage:  # a stale, incomplete earlier attempt is replaced
+        write_benchmark(build(), stage)
     return final
 
 

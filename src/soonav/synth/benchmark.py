@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
-import tempfile
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -14,7 +12,7 @@ from tqdm import tqdm
 
 from soonav.datasets.fao import write_fao
 from soonav.errors import DataError
-from soonav.io import read_json, write_json, write_text
+from soonav.io import read_json, staged_dir, write_json, write_text
 from soonav.paths import cache_dir
 from soonav.synth.config import GENERATOR_VERSION, SynthConfig, preset_config
 from soonav.synth.episodes import PlannedItem, choose_descriptions, make_item
@@ -76,20 +74,8 @@ def generate_benchmark(
     config = preset_config(preset, houses)
     out_dir = Path(out_dir)
     _check_target(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    try:
+    with staged_dir(out_dir) as stage:
         _generate_into(stage, config, preset, seed, progress)
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-            os.replace(out_dir, old)
-            os.replace(stage, out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(stage, out_dir)
-    finally:
-        if stage.exists():
-            shutil.rmtree(stage, ignore_errors=True)
     return out_dir
 
 
