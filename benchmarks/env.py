@@ -122,8 +122,10 @@ class PeerEnv:
             for j, c in enumerate(o["candidates"]):
                 cand_feature[i, j] = c["feature"]
                 cand_node[i, j] = c["node"]
-        pano = np.stack([o["pano"] for o in obs])
         done = np.array([a["done"] for a in self.agents])
+        # per-agent references to the cached panoramas, as R2R-EnvDrop's _get_obs returns them
+        # (its agent copies them into one batch array); see batch_panoramas
+        pano = [o["pano"] for o in obs]
         return {"pano": pano, "cand_feature": cand_feature, "cand_node": cand_node, "done": done}
 
     def _move(self, agent, dest: str) -> None:
@@ -153,7 +155,8 @@ class PeerEnv:
                     path = nx.dijkstra_path(agent["explored"], agent["vp"], dest)
                     for v in path[1:]:
                         self._move(agent, v)
-                rewards[i] = before - self._to_target(agent)
+                progress = before - self._to_target(agent)
+                rewards[i] = np.sign(progress) if self.config.reward == "sign" else progress
             agent["steps"] += 1
             if agent["steps"] >= self.config.max_steps:
                 agent["done"] = True
@@ -187,10 +190,16 @@ def policy(
     return out
 
 
-def run(env, episodes, batch: int, steps: int, seed: int, ours: bool) -> tuple[float, int, list]:
-    """Agent-steps/s over at least ``steps`` agent-steps; env time only."""
+def batch_panoramas(obs, ours: bool) -> np.ndarray:
+    """The ``[B, 36, D]`` panorama array a model takes (SoonEnv: ``obs.pano``; reference: a stack)."""
+    return obs.pano if ours else np.stack(obs["pano"])
+
+
+def run(env, episodes, batch: int, steps: int, seed: int, ours: bool) -> tuple[float, float, int, list]:
+    """Agent-steps/s over at least ``steps`` agent-steps: env time only, and env time plus
+    batching the panoramas into one array (what a model's input step does)."""
     rng = np.random.default_rng(seed)
-    env_time, count, start, paths = 0.0, 0, 0, []
+    env_time, pano_time, count, start, paths = 0.0, 0.0, 0, 0, []
     while count < steps:
         eps = [episodes[(start + j) % len(episodes)] for j in range(batch)]
         start += batch
@@ -198,6 +207,9 @@ def run(env, episodes, batch: int, steps: int, seed: int, ours: bool) -> tuple[f
         obs = env.reset(eps)
         env_time += time.perf_counter() - t
         while True:
+            t = time.perf_counter()
+            batch_panoramas(obs, ours)
+            pano_time += time.perf_counter() - t
             if ours:
                 done, cand = obs.done, obs.cand_node
                 frontiers = [env.frontier(i) if not done[i] else np.zeros(0, int) for i in range(batch)]
@@ -213,8 +225,10 @@ def run(env, episodes, batch: int, steps: int, seed: int, ours: bool) -> tuple[f
             out = env.step(actions)
             env_time += time.perf_counter() - t
             obs = out[0]
-        paths.extend(env.paths() if not ours else [t.path for t in env.trajectories()])
-    return count / env_time, count, paths
+        t = time.perf_counter()
+        paths.extend(env.paths())  # the recorded trajectories are part of the environment's work
+        env_time += time.perf_counter() - t
+    return count / env_time, count / (env_time + pano_time), count, paths
 
 
 def main() -> None:
@@ -254,16 +268,24 @@ def main() -> None:
         f"houses: {len(scans)} (R2R val_unseen), object features ({names}) dim {features.dim}, angle dim {config.angle_dim}"
     )
     print(f"setup: SoonEnv tables {t_ours:.2f} s; reference graphs + all-pairs + feature cache {t_peer:.2f} s")
-    print(f"{'batch':>5} {'SoonEnv steps/s':>16} {'reference steps/s':>18} {'ratio':>7} {'same paths':>10}")
+    print("steps/s: environment only | with the panoramas batched into one [B, 36, D] array")
+    head = (
+        f"{'batch':>5} {'SoonEnv':>10} {'reference':>10} {'ratio':>6} | {'SoonEnv':>10} {'reference':>10} {'ratio':>6}"
+    )
+    print(f"{head} {'same paths':>10}")
     for batch in args.batches:
-        fast = slow = 0.0
+        best = np.zeros(4)  # ours env, ours +pano, peer env, peer +pano
         for _ in range(args.repeat):  # best of N, interleaved, against noise from other processes
-            rate, _, p_ours = run(ours, episodes, batch, args.steps, args.seed, True)
-            fast = max(fast, rate)
-            rate, _, p_peer = run(peer, episodes, batch, max(args.steps // 4, batch * 30), args.seed, False)
-            slow = max(slow, rate)
+            env_rate, full_rate, _, p_ours = run(ours, episodes, batch, args.steps, args.seed, True)
+            best[:2] = np.maximum(best[:2], (env_rate, full_rate))
+            steps = max(args.steps // 4, batch * 30)
+            env_rate, full_rate, _, p_peer = run(peer, episodes, batch, steps, args.seed, False)
+            best[2:] = np.maximum(best[2:], (env_rate, full_rate))
         same = sum(a == b for a, b in zip(p_ours, p_peer)) / max(min(len(p_ours), len(p_peer)), 1)
-        print(f"{batch:>5} {fast:>16,.0f} {slow:>18,.0f} {fast / slow:>6.1f}x {same:>10.0%}")
+        print(
+            f"{batch:>5} {best[0]:>10,.0f} {best[2]:>10,.0f} {best[0] / best[2]:>5.1f}x | "
+            f"{best[1]:>10,.0f} {best[3]:>10,.0f} {best[1] / best[3]:>5.1f}x {same:>10.0%}"
+        )
 
 
 if __name__ == "__main__":

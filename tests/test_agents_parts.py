@@ -109,6 +109,19 @@ def test_features_keep_gradients() -> None:
     assert cand.grad is not None and cand.grad.item() == 1.0
 
 
+def test_gradients_reach_a_frontier_node_that_is_visited_later() -> None:
+    """The step-t features must keep their step-t routing when the memory changes afterwards
+    (the chosen node is visited at t+1: its feature at t still came from the candidates)."""
+    mem = GraphMemory(batch=1, hidden=1)
+    cand = torch.tensor([[[2.0]]], requires_grad=True)
+    mem.update(np.array([True]), np.array([0]), np.array([[1]]), torch.zeros(1, 1), cand)
+    feats, _ = mem.features()
+    loss = feats[0, 1].sum() + mem.adjacency().sum() * 0
+    mem.update(np.array([True]), np.array([1]), np.array([[0]]), torch.ones(1, 1), torch.zeros(1, 1, 1))
+    loss.backward()
+    assert cand.grad is not None and cand.grad.item() == 1.0
+
+
 def test_direction_targets_and_decoding() -> None:
     # view 13: heading 30 deg, horizon; a point 10 deg right and 5 deg up of its centre
     view, offset = direction_targets(np.array([math.radians(40)]), np.array([math.radians(5)]))
@@ -184,3 +197,22 @@ def test_travel_distances_from_the_current_node() -> None:
     mem.update(np.array([True]), np.array([0]), np.array([[1, 2]]), torch.zeros(1, 1), feat,
                np.array([[0.0, 0.0, 0.0]]), np.array([[[3.0, 4.0, 0.0], [0.0, 1.0, 0.0]]]))  # fmt: skip
     assert np.allclose(mem.travel(), [[0.0, 5.0, 1.0]])
+
+
+def test_stop_recognition_loss_balances_the_classes_and_skips_inactive_steps() -> None:
+    from soonav.training.losses import stop_recognition_loss
+
+    z = [torch.tensor([2.0, -1.0, 5.0]), torch.tensor([0.0, 3.0, 9.0])]
+    at_target = [np.array([True, False, False]), np.array([False, False, True])]
+    active = [np.array([True, True, True]), np.array([True, True, False])]  # the last one had ended
+
+    def bce(x: float, y: float) -> float:
+        p = 1 / (1 + math.exp(-x))
+        return -(y * math.log(p) + (1 - y) * math.log(1 - p))
+
+    positives = bce(2.0, 1)
+    negatives = (bce(-1.0, 0) + bce(5.0, 0) + bce(0.0, 0) + bce(3.0, 0)) / 4
+    got = stop_recognition_loss(z, at_target, active)
+    assert got.item() == pytest.approx(0.5 * positives + 0.5 * negatives, rel=1e-6)
+    only_negatives = stop_recognition_loss([torch.tensor([1.0])], [np.array([False])], [np.array([True])])
+    assert only_negatives.item() == pytest.approx(0.5 * bce(1.0, 0), rel=1e-6)

@@ -80,7 +80,7 @@ def test_step_moves_rewards_and_heading():
 
 
 def test_graph_action_to_far_observed_node_records_every_hop():
-    env = make_env(line_graph(5))
+    env = make_env(line_graph(5), reward="distance")
     env.reset([episode("line", "v2", ("v0",))])
     env.step([3])
     obs, reward, _, _, info = env.step([1])  # v1: observed from v2, not adjacent to v3
@@ -91,7 +91,7 @@ def test_graph_action_to_far_observed_node_records_every_hop():
 
 
 def test_graph_action_uses_explored_edges_only():
-    env = make_env(ring_graph())
+    env = make_env(ring_graph(), reward="distance")
     env.reset([episode("ring", "a0", ("t3",))])
     env.step([1])  # a0 -> b1; t3 was observed from a0, c2 from b1
     # the scan's shortest b1 -> t3 runs over the unexplored edge c2-t3; the explored one goes back via a0
@@ -99,6 +99,26 @@ def test_graph_action_uses_explored_edges_only():
     assert env.trajectories()[0].path == ("a0", "b1", "a0", "t3")
     assert reward[0] == pytest.approx(env.graph(0).dist[1, 3] - 0.0)
     assert env.visited(0).tolist() == [True, True, False, True]
+
+
+def test_panorama_is_gathered_on_first_access_and_stays_put():
+    env = make_env(line_graph(5), line_graph(3, scan="short"), angle_repeat=1)
+    obs = env.reset([episode("line", "v1", ("v4",))])
+    assert obs._pano is None  # not copied until an agent reads it
+    env.reset([episode("short", "v0", ("v2",))])  # loads another scan: the stacked tables grow
+    assert obs.pano.shape == (1, 36, 2) and obs.pano[0, 7].tolist() == [1.0, 7.0]
+
+
+def test_sign_reward_is_the_sign_of_the_progress():
+    """The default reward: +1 / -1 / 0 per decision whatever the jump's length, the bonus at the end."""
+    env = make_env(line_graph(6))
+    env.reset([episode("line", "v3", ("v0",))] * 3)
+    _, reward, *_ = env.step([4, 2, 2])
+    assert reward.tolist() == [-1.0, 1.0, 1.0]
+    _, reward, _, _, info = env.step([2, 4, 1])  # 2 hops closer (4 m -> 2 m), 2 hops away, 1 hop closer
+    assert info["hops"].tolist() == [2, 2, 1] and reward.tolist() == [1.0, -1.0, 1.0]
+    _, reward, *_ = env.step([STOP, STOP, STOP])
+    assert reward.tolist() == [2.0, -2.0, 2.0]  # 2 m and 1 m from the target: success; 4 m: failure
 
 
 def test_invalid_actions_raise():
@@ -203,11 +223,10 @@ def _random_rollout(env: SoonEnv, episodes, seed: int):
 
 
 def _check_contract(real_graphs, features, episodes, max_steps=12):
-    env = SoonEnv(real_graphs, features, EnvConfig(max_steps=max_steps))
+    config = EnvConfig(max_steps=max_steps, reward="distance")
+    env = SoonEnv(real_graphs, features, config)
     trajs, rewards, log = _random_rollout(env, episodes, seed=3)
-    trajs2, rewards2, _ = _random_rollout(
-        SoonEnv(real_graphs, features, EnvConfig(max_steps=max_steps)), episodes, seed=3
-    )
+    trajs2, rewards2, _ = _random_rollout(SoonEnv(real_graphs, features, config), episodes, seed=3)
     assert trajs == trajs2 and np.array_equal(rewards, rewards2)  # seeded determinism
     term, trunc = log[-1]
     assert (term ^ trunc).all()  # every agent ended exactly one way

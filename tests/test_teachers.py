@@ -16,6 +16,8 @@ from soonav.env.teachers import (
     nearest_target_at,
     next_hop_at,
     reference_next_hop,
+    shortest_route_choice_at,
+    shortest_route_teacher,
 )
 from soonav.scenes.graph import NavGraph
 
@@ -103,3 +105,32 @@ def test_exploration_teacher_matches_graph_level_form(seed):
         assert exploration_teacher(env)[b] == want
         env.step(exploration_teacher(env))
     assert env.done.all() and env.trajectories()[0].path[-1] in ("v8", "v5")
+
+
+def two_routes_graph() -> NavGraph:
+    """s-a-t (5 m) and s-c-e-t; e is nearer to t (1.4 m) than a (2.5 m) but 6 m from c."""
+    names = ["a0", "b1", "t2", "c3", "d4"]  # s, a, t, c, e
+    pos = [[0, 0, 0], [0, 2.5, 0], [0, 5, 0], [-1, 0, 0], [-1, 6, 0]]
+    return NavGraph.from_edges("two", names, pos, [(0, 1), (1, 2), (0, 3), (3, 4), (4, 2)])
+
+
+def test_shortest_route_teacher_weighs_the_travel_the_paper_teacher_ignores():
+    g = two_routes_graph()
+    env = make_env(g)
+    env.reset([episode("two", "a0", ("t2",))])
+    env.step([3])  # a wrong turn: s -> c; frontier {a, e}
+    assert exploration_teacher(env).tolist() == [4]  # e: nearest to the target, 6 m away
+    assert shortest_route_teacher(env).tolist() == [1]  # a: back over s, 6 m in all vs 7.4 m via e
+    assert shortest_route_choice_at(g, 3, [2], visited=[0, 3]) == 1
+    env.step([1])  # c -> s -> a
+    assert shortest_route_teacher(env).tolist() == [2] and exploration_teacher(env).tolist() == [2]
+    env.step([2])
+    assert shortest_route_teacher(env).tolist() == [STOP]
+
+
+def test_shortest_route_teacher_falls_back_once_the_route_is_walked():
+    env = make_env(line_graph(4))
+    env.reset([episode("line", "v1", ("v2",))])
+    env.step([2])  # on the target
+    env.step([3])  # and past it: the way back (v2) is visited, v0 is the only frontier node
+    assert shortest_route_teacher(env).tolist() == exploration_teacher(env).tolist() == [0]

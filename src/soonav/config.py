@@ -35,6 +35,10 @@ class AgentConfig:
     use_vision: bool = True
     use_language: bool = True
     gcn_layers: int = 2
+    stop_scoring: str = (
+        "current_node"  # GBE's STOP: scored as the current node (current_node) or a learned constant (constant)
+    )
+    ge_teacher: str = "nearest_frontier"  # GE labels: the paper's (nearest_frontier) or shortest_route (route cost)
     feedback: str = "mixed"  # follower IL rollouts: teacher (forcing), sample, or mixed (both each iteration)
     random_stop: float = 0.05  # random agent: stop probability per step
     il_weight: float | None = None
@@ -42,6 +46,7 @@ class AgentConfig:
     ge_weight: float | None = None
     loc_weight: float | None = None
     aux_weight: float | None = None
+    stop_weight: float | None = None  # class-balanced "on a target?" loss on the STOP logit (every step)
     gamma: float = 0.9
     entropy: float = 0.01
     value_weight: float = 0.5
@@ -107,12 +112,21 @@ def _listify(value: Any) -> Any:
     return value
 
 
+#: Keys earlier versions wrote that no longer mean anything (ignored when a saved config is read).
+RETIRED_KEYS = {"EnvConfig": {"pano"}}
+#: Values a saved config without the key was run with (before the key existed).
+LEGACY_VALUES = {"EnvConfig": {"reward": "distance"}}
+
+
 def from_dict(cls: type, data: dict) -> Any:
     """Build a config dataclass from :func:`to_dict` output (unknown keys are errors)."""
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
-    kwargs = {}
+    retired = RETIRED_KEYS.get(cls.__name__, set())
+    kwargs = {k: v for k, v in LEGACY_VALUES.get(cls.__name__, {}).items() if k not in data}
     for key, value in data.items():
+        if key in retired:
+            continue
         if key not in names:
             raise ConfigError(f"unknown config key '{key}' for {cls.__name__}")
         kind = hints[key]
@@ -183,12 +197,18 @@ def apply_overrides(config: Any, overrides: Sequence[str]) -> Any:
 def validate(config: Any) -> None:
     """Check enumerated values (raise ConfigError naming the key)."""
     if isinstance(config, RunConfig):
+        if config.env.reward not in ("sign", "distance"):
+            raise ConfigError(f"env.reward must be sign or distance, not '{config.env.reward}'")
         config = config.agent
     if isinstance(config, AgentConfig):
         if config.granularity not in GRANULARITIES:
             raise ConfigError(
                 f"agent.granularity must be one of {', '.join(GRANULARITIES)}, not '{config.granularity}'"
             )
+        if config.stop_scoring not in ("current_node", "constant"):
+            raise ConfigError(f"agent.stop_scoring must be current_node or constant, not '{config.stop_scoring}'")
+        if config.ge_teacher not in ("nearest_frontier", "shortest_route"):
+            raise ConfigError(f"agent.ge_teacher must be nearest_frontier or shortest_route, not '{config.ge_teacher}'")
         if config.feedback not in ("teacher", "sample", "mixed"):
             raise ConfigError(f"agent.feedback must be teacher, sample or mixed, not '{config.feedback}'")
         if config.hidden < 2 or config.hidden % 2:

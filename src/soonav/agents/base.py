@@ -18,11 +18,11 @@ from soonav.agents.text import Vocab, glove_matrix, instruction_text
 from soonav.config import AgentConfig
 from soonav.datasets.episode import Episode
 from soonav.env import STOP, Observation, SoonEnv
-from soonav.env.teachers import exploration_teacher, reference_next_hop
+from soonav.env.teachers import exploration_teacher, reference_next_hop, shortest_route_teacher
 from soonav.evaluation.trajectory import Trajectory
-from soonav.training.losses import IGNORE, a2c_loss, imitation_loss
+from soonav.training.losses import IGNORE, a2c_loss, imitation_loss, stop_recognition_loss
 
-TEACHERS = {"reference": reference_next_hop, "explore": exploration_teacher}
+TEACHERS = {"reference": reference_next_hop, "explore": exploration_teacher, "shortest_route": shortest_route_teacher}
 
 
 @dataclass
@@ -90,7 +90,7 @@ class Agent(nn.Module):
 
     name = "agent"
     #: Loss weights of this agent when the config leaves them at None.
-    defaults = {"il": 1.0, "rl": 0.0, "ge": 0.0, "loc": 1.0, "aux": 0.0}
+    defaults = {"il": 1.0, "rl": 0.0, "ge": 0.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
 
     def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
         super().__init__()
@@ -101,7 +101,7 @@ class Agent(nn.Module):
     def weight(self, name: str) -> float:
         """A loss weight: the config's when set, else the agent's default."""
         value = getattr(self.config, f"{name}_weight")
-        return float(self.defaults[name] if value is None else value)
+        return float(self.defaults.get(name, 0.0) if value is None else value)
 
     @property
     def device(self) -> torch.device:
@@ -278,6 +278,13 @@ class LearnedAgent(Agent):
             terms["ge"] = self.weight("ge") * total / max(n, 1)
             logs["train_success_sample"] = ge.success
         rollouts = {id(r): r for r in (*il, rl, ge) if r is not None}.values()
+        if self.weight("stop") > 0:
+            steps = [
+                (out.logits[:, 0], d == 0.0, m) for r in rollouts for out, d, m in zip(r.outputs, r.distances, r.masks)
+            ]
+            if steps:
+                z, y, m = zip(*steps)
+                terms["stop"] = self.weight("stop") * stop_recognition_loss(list(z), list(y), list(m))
         loc = [r.loc_loss for r in rollouts if r.loc_loss is not None]
         if loc and self.weight("loc") > 0:
             terms["loc"] = self.weight("loc") * sum(loc) / len(loc)

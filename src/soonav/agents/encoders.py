@@ -117,10 +117,16 @@ class ActionScorer(nn.Module):
         self.fuse = nn.Linear(2 * hidden, hidden)
         self.score = nn.Linear(hidden, 1)
 
-    def forward(self, state: torch.Tensor, candidates: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        """Logits ``[B, 1 + K]`` (invalid candidates at -1e9); ``mask [B, K]`` marks real candidates."""
+    def forward(
+        self, state: torch.Tensor, candidates: torch.Tensor, mask: torch.Tensor, stop: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Logits ``[B, 1 + K]`` (invalid candidates at -1e9); ``mask [B, K]`` marks real candidates.
+
+        ``stop [B, H]`` (optional) is added to the learned STOP candidate (e.g. the current node's features).
+        """
         batch = state.shape[0]
-        cands = torch.cat([self.stop.expand(batch, 1, -1), candidates], dim=1)
+        stop_cand = self.stop.expand(batch, -1) if stop is None else self.stop + stop
+        cands = torch.cat([stop_cand.unsqueeze(1), candidates], dim=1)
         fused = torch.tanh(self.fuse(torch.cat([state.unsqueeze(1).expand(-1, cands.shape[1], -1), cands], dim=2)))
         logits = self.score(fused).squeeze(2)
         full_mask = torch.cat([torch.ones(batch, 1, dtype=torch.bool, device=mask.device), mask], dim=1)

@@ -9,7 +9,12 @@ instruction gives f~, and the action logits cover STOP plus every observed-but-u
 node: ``z_i = w . tanh(W [f~, f_ci + e(d_i)])``, where ``e(d_i)`` embeds the straight-line
 distance from the current node to node ``i`` (known from GPS and the candidates' direction
 and distance; without it the planner cannot tell a neighbour from a node across the house,
-and every jump counts in the trajectory length). Training: ``l1 IL + l2 A2C + l3 GE + L_loc``; GE
+and every jump counts in the trajectory length). STOP is scored the same way as the current
+node (its features, ``d = 0``) plus a learned offset (``agent.stop_scoring=current_node``):
+stopping is "the node that matches the description is this one", learned from every
+supervised move rather than from the rare STOP labels alone; ``constant`` scores STOP from
+``f~`` and a learned vector only, which at short budgets barely tells a target from any
+other node (measured: STOP chosen at 4-7% of target viewpoints vs 3% elsewhere). Training: ``l1 IL + l2 A2C + l3 GE + L_loc``; GE
 supervises the agent's own sampled trajectory with the exploration teacher (the frontier
 node nearest to a target, STOP at a target).
 """
@@ -44,7 +49,7 @@ class GBE(LearnedAgent):
     """The graph planner agent with imitation, A2C and graph-based exploration."""
 
     name = "gbe"
-    defaults = {"il": 1.0, "rl": 1.0, "ge": 1.0, "loc": 1.0, "aux": 0.0}
+    defaults = {"il": 1.0, "rl": 1.0, "ge": 1.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
 
     def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
         super().__init__(config, vocab, feature_dim, angle_dim)
@@ -80,7 +85,12 @@ class GBE(LearnedAgent):
         state = self.cross(self.h, self.ctx, self.ctx_mask)
         frontier = torch.from_numpy(self.memory.frontier()).to(self.device)
         d = torch.from_numpy(self.memory.travel()).to(self.device, torch.float32).unsqueeze(2)
-        logits = self.scorer(state, feats + self.travel(torch.cat([d / 10.0, 1.0 / (1.0 + d)], dim=2)), frontier)
+        nodes_in = feats + self.travel(torch.cat([d / 10.0, 1.0 / (1.0 + d)], dim=2))
+        here = None
+        if self.config.stop_scoring == "current_node":  # "stop here" is scored like "go to" the current node
+            current = torch.from_numpy(self.memory.current.copy()).to(self.device)  # current changes in place
+            here = nodes_in[torch.arange(len(obs), device=self.device), current]
+        logits = self.scorer(state, nodes_in, frontier, here)
         slots = self.memory.slot_nodes()
         nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), slots], axis=1)
         return StepOutput(logits, nodes, state, views, self.value_head(state).squeeze(1))
@@ -88,7 +98,8 @@ class GBE(LearnedAgent):
     def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
         il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
         explore = self.weight("rl") > 0 or self.weight("ge") > 0
-        sampled = self.rollout(env, episodes, "sample", "explore") if explore else None
+        teacher = "explore" if self.config.ge_teacher == "nearest_frontier" else "shortest_route"
+        sampled = self.rollout(env, episodes, "sample", teacher) if explore else None
         return self.losses(
             il=(il,) if il is not None else (),
             rl=sampled if self.weight("rl") > 0 else None,
@@ -100,4 +111,4 @@ class GBENoGE(GBE):
     """GBE without graph-based exploration (GE weight 0)."""
 
     name = "gbe_no_ge"
-    defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 0.0}
+    defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}

@@ -130,15 +130,16 @@ class GraphMemory:
     def features(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``V [B, N, H]`` and the slot mask ``[B, N]`` (N = slots of the largest episode)."""
         n = self.size
-        visited = torch.from_numpy(self.visited[:, :n]).to(self.device).unsqueeze(2)
-        count = torch.from_numpy(self.count[:, :n]).to(self.device).clamp(min=1.0).unsqueeze(2)
+        # copies: the numpy state changes in place later, and autograd keeps what it was given
+        visited = torch.from_numpy(self.visited[:, :n].copy()).to(self.device).unsqueeze(2)
+        count = torch.from_numpy(self.count[:, :n].copy()).to(self.device).clamp(min=1.0).unsqueeze(2)
         feats = torch.where(visited, self.vis_feat[:, :n], self.obs_sum[:, :n] / count)
         return feats, torch.from_numpy(self.nodes[:, :n] >= 0).to(self.device)
 
     def adjacency(self) -> torch.Tensor:
         """The explored edges as a float ``[B, N, N]`` 0/1 matrix."""
         n = self.size
-        return torch.from_numpy(self.adj[:, :n, :n]).to(self.device)
+        return torch.from_numpy(self.adj[:, :n, :n].copy()).to(self.device)
 
     def frontier(self) -> np.ndarray:
         """Observed-but-unvisited slots ``[B, N]`` (the GBE action candidates besides STOP)."""

@@ -24,7 +24,7 @@ class Follower(LearnedAgent):
     """Speaker-Follower style: imitation with teacher forcing and with sampled actions (``agent.feedback``)."""
 
     name = "speaker_follower"
-    defaults = {"il": 1.0, "rl": 0.0, "ge": 0.0, "loc": 1.0, "aux": 0.0}
+    defaults = {"il": 1.0, "rl": 0.0, "ge": 0.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
 
     def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
         super().__init__(config, vocab, feature_dim, angle_dim)
@@ -77,7 +77,7 @@ class RCM(Follower):
     """RCM style: the follower trained with imitation (teacher forcing) plus A2C on sampled rollouts."""
 
     name = "rcm"
-    defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 0.0}
+    defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
 
     def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
         il = self.rollout(env, episodes, "teacher", "reference")
@@ -89,7 +89,7 @@ class AuxRN(RCM):
     """AuxRN style: RCM plus progress estimation and trajectory-instruction matching losses."""
 
     name = "auxrn"
-    defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 1.0}
+    defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 1.0, "stop": 1.0}
 
     def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
         super().__init__(config, vocab, feature_dim, angle_dim)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -22,7 +22,7 @@ from soonav.env.tables import SceneTables
 from soonav.errors import DataError
 from soonav.evaluation.trajectory import Trajectory
 from soonav.features.base import ViewFeatures
-from soonav.scenes.geometry import NUM_VIEWS, wrap_angle
+from soonav.scenes.geometry import wrap_angle
 from soonav.scenes.graph import NavGraph
 
 STOP = -1
@@ -42,8 +42,11 @@ class GraphSource(Protocol):
 class EnvConfig:
     """Environment settings.
 
-    Reward, per agent and decision: the decrease of the shortest-path distance to the
-    nearest target viewpoint (``d_before - d_after``, 0 when the targets are unreachable);
+    Reward, per agent and decision: from the decrease of the shortest-path distance to the
+    nearest target viewpoint (``d_before - d_after``, 0 when the targets are unreachable):
+    its sign (``reward="sign"``: +1 closer, -1 farther, 0 unchanged, as R2R-EnvDrop and the
+    VLN A2C agents after it do) or the metres themselves (``reward="distance"``; one graph
+    jump can then be worth +-10, and the critic's squared error swamps the other losses);
     when the episode ends (STOP, or truncation after ``max_steps`` decisions, where the
     official metrics score the last viewpoint just the same), additionally
     ``success_reward`` if the agent stands within ``success_distance`` metres (shortest
@@ -52,12 +55,12 @@ class EnvConfig:
     """
 
     max_steps: int = 30
+    reward: str = "sign"  # sign | distance (see above)
     success_distance: float = 3.0
     success_reward: float = 2.0
     failure_reward: float = -2.0
     bonus_on_truncation: bool = True
     angle_repeat: int = 32  # angle encoding [sin h, cos h, sin e, cos e] tiled: 4 * angle_repeat channels
-    pano: bool = True  # gather the [B, 36, D] panoramas into observations (off for agents that do not use them)
 
     @property
     def angle_dim(self) -> int:
@@ -71,12 +74,16 @@ class Observation:
 
     Candidate arrays are padded with ``cand_node == -1`` / ``cand_mask == False``; angles are
     radians, ``cand_heading`` relative to the agent's heading (that of its last move).
+    The panoramas ``pano [B, 36, D]`` are gathered from the stacked scene features on first
+    access (about 2.8 MB a step at batch 64 and D = 301: an agent that does not read them,
+    or gathers ``pano_rows`` of ``pano_table`` on its own device, never pays that copy).
     """
 
     episodes: list[Episode]
     node: np.ndarray  # [B] int64, NavGraph index
     viewpoint: list[str]
-    pano: np.ndarray  # [B, 36, D] float32 (shape [B, 0, D] when EnvConfig.pano is False)
+    pano_rows: np.ndarray  # [B] int64, each agent's row of pano_table
+    pano_table: np.ndarray = field(repr=False)  # [N, 36, D] float32, every loaded scan's view features
     cand_node: np.ndarray  # [B, K] int64
     cand_mask: np.ndarray  # [B, K] bool
     cand_view: np.ndarray  # [B, K] int64 (-1 padding)
@@ -88,9 +95,17 @@ class Observation:
     heading: np.ndarray  # [B] float64, absolute
     steps: np.ndarray  # [B] int64, decisions taken
     done: np.ndarray  # [B] bool
+    _pano: np.ndarray | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return len(self.episodes)
+
+    @property
+    def pano(self) -> np.ndarray:
+        """The panoramas ``[B, 36, D]`` float32 (gathered once, on first access)."""
+        if self._pano is None:
+            self._pano = np.take(self.pano_table, self.pano_rows, axis=0)
+        return self._pano
 
 
 def angle_encoding(heading: np.ndarray, elevation: np.ndarray, repeat: int) -> np.ndarray:
@@ -152,7 +167,7 @@ class SoonEnv:
             self._is_target[i, targets] = True
         self._visit_hop = np.full((b, width), UNSEEN, dtype=np.int64)
         self._seen_hop = np.full((b, width), UNSEEN, dtype=np.int64)
-        self._paths = [[ep.start] for ep in self.episodes]
+        self._hop_log: list[tuple[np.ndarray, np.ndarray]] = []  # (agent, node) of every hop, per step
         self._vps = [g.viewpoints for g in graphs]
         self._mark(np.arange(b), self._node, self._hops)
         return self._observe()
@@ -297,9 +312,7 @@ class SoonEnv:
         self._node[ends] = dst[last]
         self._hops[ends] = hop[last]
         self._mark(row, dst, hop)
-        paths, vps = self._paths, self._vps
-        for r, d in zip(row.tolist(), dst.tolist()):
-            paths[r].append(vps[r][d])
+        self._hop_log.append((row, dst))
 
     def step(
         self, actions: np.ndarray | Sequence[int], obj_direction: np.ndarray | None = None
@@ -329,6 +342,8 @@ class SoonEnv:
         self._walk(actions, adjacent, far)
         after = self._to_target[rows, self._node]
         progress = np.where(np.isfinite(before) & np.isfinite(after), before - after, 0.0)
+        if self.config.reward == "sign":
+            progress = np.sign(progress)
         reward = np.where(active, progress, 0.0)
         stop = active & (actions == STOP)
         success = after <= self.config.success_distance
@@ -345,7 +360,6 @@ class SoonEnv:
     def _observe(self) -> Observation:
         t, cfg = self.tables, self.config
         gnode = self._offset + self._node
-        b = len(gnode)
         k = max(int(t.deg[gnode].max(initial=0)), 1)
         cand_node = t.nbr[gnode, :k]
         mask = cand_node >= 0
@@ -353,24 +367,20 @@ class SoonEnv:
         rel_heading = wrap_angle(t.heading[gnode, :k] - self._heading[:, None]).astype(np.float32)
         rel_heading[~mask] = 0.0
         elevation = t.elevation[gnode, :k]
-        base = np.stack([np.sin(rel_heading), np.cos(rel_heading), np.sin(elevation), np.cos(elevation)], axis=-1)
-        base *= mask[:, :, None]
-        if cfg.pano:
-            # candidate view features are rows of the panoramas just gathered (hot in cache)
-            pano = np.take(t.feat, gnode, axis=0)
-            rows = np.arange(b)[:, None] * NUM_VIEWS + np.maximum(cand_view, 0)
-            views = np.take(pano.reshape(-1, t.dim), rows, axis=0)
-            views[~mask] = 0.0
-        else:
-            pano = np.zeros((b, 0, t.dim), dtype=np.float32)
-            rows = np.where(mask, gnode[:, None] * NUM_VIEWS + cand_view, len(t.flat) - 1)  # padding: the zero row
-            views = np.take(t.flat, rows, axis=0)
+        # [sin, cos] of (candidate heading - agent heading) from the tables' sines and cosines
+        base = t.trig[gnode, :k]  # a copy (fancy index); padding rows are all zero
+        sin_h, cos_h = base[:, :, 0].copy(), base[:, :, 1].copy()
+        sin_a, cos_a = np.sin(self._heading)[:, None], np.cos(self._heading)[:, None]
+        base[:, :, 0] = sin_h * cos_a - cos_h * sin_a
+        base[:, :, 1] = cos_h * cos_a + sin_h * sin_a
+        views = np.take(t.flat, t.row[gnode, :k], axis=0)
         feature = np.concatenate([views, np.tile(base, (1, 1, cfg.angle_repeat))], axis=2)
         return Observation(
             episodes=self.episodes,
             node=self._node.copy(),
-            viewpoint=[p[-1] for p in self._paths],
-            pano=pano,
+            viewpoint=[vps[n] for vps, n in zip(self._vps, self._node.tolist())],
+            pano_rows=gnode,
+            pano_table=t.feat,
             cand_node=cand_node,
             cand_mask=mask,
             cand_view=cand_view,
@@ -390,12 +400,28 @@ class SoonEnv:
         return [
             Trajectory(
                 item_id=ep.item_id,
-                path=tuple(path),
+                path=path,
                 obj_heading=float(d[0]),
                 obj_elevation=float(d[1]),
                 start_index=ep.start_index,
             )
-            for ep, path, d in zip(self.episodes, self._paths, self._direction)
+            for ep, path, d in zip(self.episodes, self.paths(), self._direction)
+        ]
+
+    def paths(self) -> list[tuple[str, ...]]:
+        """Every agent's viewpoints so far, start first (one entry per hop)."""
+        b = len(self.episodes)
+        if self._hop_log:
+            row = np.concatenate([r for r, _ in self._hop_log])
+            dst = np.concatenate([d for _, d in self._hop_log])
+            order = np.argsort(row, kind="stable")  # per agent, in walking order
+            cuts = np.searchsorted(row[order], np.arange(1, b))
+            hops = np.split(dst[order], cuts)
+        else:
+            hops = [()] * b
+        return [
+            (ep.start, *map(vps.__getitem__, h.tolist() if len(h) else ()))
+            for ep, vps, h in zip(self.episodes, self._vps, hops)
         ]
 
     def distance_to_target(self) -> np.ndarray:

@@ -57,6 +57,8 @@ class SceneTables:
         self.distance = np.zeros((0, 1), dtype=np.float32)
         self.deg = np.zeros(0, dtype=np.int64)
         self.position = np.zeros((0, 3), dtype=np.float64)
+        self.row = np.zeros((0, 1), dtype=np.int64)
+        self.trig = np.zeros((0, 1, 4), dtype=np.float32)
         # view features flattened to rows (node * 36 + view) plus a trailing zero row, which
         # padded candidates (view -1) gather; ``feat`` is the [N, 36, D] view of the same memory
         self.flat = np.zeros((1, self.dim), dtype=np.float32)
@@ -108,3 +110,9 @@ class SceneTables:
             self.offsets[g.scan] = self.total
             self.graphs[g.scan] = g
             self.total += len(g)
+        valid = self.nbr >= 0
+        # per candidate: its view's row in ``flat`` (padding: the zero row) and the sines and
+        # cosines of its absolute heading and elevation (padding: all zero)
+        self.row = np.where(valid, np.arange(self.total)[:, None] * geometry.NUM_VIEWS + self.view, len(self.flat) - 1)
+        trig = [np.sin(self.heading), np.cos(self.heading), np.sin(self.elevation), np.cos(self.elevation)]
+        self.trig = (np.stack(trig, axis=-1) * valid[:, :, None]).astype(np.float32)

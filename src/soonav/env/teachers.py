@@ -1,5 +1,5 @@
-"""Teachers: the reference path's next hop (imitation), the graph-exploration teacher (GE) and
-the distance to the nearest target (rewards). STOP is -1 throughout.
+"""Teachers: the reference path's next hop (imitation), the graph-exploration teacher (GE), its
+route-cost variant, and the distance to the nearest target (rewards). STOP is -1 throughout.
 
 Each works on a :class:`SoonEnv` (one action per agent, ``[B]``) and has a graph-level form
 for a single node (``*_at``) used by tests and by agents outside the environment.
@@ -47,6 +47,23 @@ def exploration_choice_at(graph: NavGraph, node: int, targets: Sequence[int], fr
     return next_hop_at(graph, node, targets)
 
 
+def shortest_route_choice_at(graph: NavGraph, node: int, targets: Sequence[int], visited: Sequence[int]) -> int:
+    """Route-cost GE variant: the first unvisited node on the shortest path to the nearest target.
+
+    Among frontier nodes ``f`` it minimises ``travel(node -> f) + D(f, target)``: the path's
+    prefix runs over visited nodes (explored edges), so that sum is the shortest distance
+    itself. STOP at a target (or when no target is reachable).
+    """
+    goal, d = nearest_target_at(graph, node, targets)
+    if d == 0.0 or not np.isfinite(d):
+        return STOP
+    seen = {int(v) for v in visited}
+    for v in graph.path_indices(int(node), goal)[1:]:
+        if v not in seen:
+            return v
+    return exploration_choice_at(graph, node, targets, frontier=[])  # the whole route was walked already
+
+
 # --- batched over an environment -----------------------------------------------------------
 def distance_to_target(env: SoonEnv) -> np.ndarray:
     """Shortest-path distance from each agent's node to its nearest target ``[B]`` (inf: unreachable)."""
@@ -84,3 +101,30 @@ def exploration_teacher(env: SoonEnv) -> np.ndarray:
     out = np.where(np.isfinite(best), choice, reference_next_hop(env))
     out[env._is_target[rows, node] | env.done] = STOP
     return out.astype(np.int64)
+
+
+def shortest_route_teacher(env: SoonEnv) -> np.ndarray:
+    """Per agent (route-cost GE variant, ``agent.ge_teacher=shortest_route``): the first unvisited
+    node on the shortest path to the nearest target, i.e. the frontier node that minimises
+    travel there plus the remaining distance; STOP at a target; finished agents get STOP.
+    When the whole route is visited already (the agent left a target) it falls back to
+    :func:`exploration_teacher`."""
+    rows = np.arange(env.batch_size)
+    node = env._node
+    goal = env._nearest[rows, node]
+    out = np.full(env.batch_size, STOP, dtype=np.int64)
+    move = ~env.done & ~env._is_target[rows, node] & np.isfinite(env._to_target[rows, node])
+    fallback = None
+    for r in np.flatnonzero(move).tolist():
+        graph, unvisited = env._graph[r], env._visit_hop[r] == UNSEEN
+        pred, v = graph.pred[node[r]], int(goal[r])
+        first = -1
+        while v != node[r]:  # walk back from the goal; keep the unvisited node nearest the start
+            if unvisited[v]:
+                first = v
+            v = int(pred[v])
+        if first < 0:
+            fallback = exploration_teacher(env) if fallback is None else fallback
+            first = int(fallback[r])
+        out[r] = first
+    return out

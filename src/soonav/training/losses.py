@@ -73,3 +73,23 @@ def a2c_loss(
         "entropy": float(entropy.detach()) / n,
     }
     return loss, logs
+
+
+def stop_recognition_loss(
+    stop_logits: list[torch.Tensor], at_target: list[np.ndarray], active: list[np.ndarray]
+) -> torch.Tensor:
+    """Class-balanced binary cross-entropy of the STOP logit against "stands on a target viewpoint".
+
+    Every step of a rollout says whether stopping there would be right, not only the one
+    step the teacher says STOP; the positives (about 1 step in 40) and the negatives are
+    averaged apart and weighted equally. ``stop_logits [B]`` per step; 0 when a class is absent.
+    """
+    z = torch.cat(stop_logits)
+    y = torch.from_numpy(np.concatenate(at_target)).to(z.device)
+    m = torch.from_numpy(np.concatenate(active)).to(z.device)
+    losses = F.binary_cross_entropy_with_logits(z, y.to(z.dtype), reduction="none")
+    total = z.sum() * 0.0
+    for cls in (y & m, ~y & m):
+        if cls.any():
+            total = total + 0.5 * losses[cls].mean()
+    return total
