@@ -170,6 +170,21 @@ def test_config_overrides_and_round_trip() -> None:
         apply_overrides(RunConfig(), ["train.iterations=many"])
     with pytest.raises(ConfigError, match="granularity"):
         apply_overrides(RunConfig(), ["agent.granularity=words"])
+    for bad in ("env.reward=metres", "agent.ge_teacher=greedy", "agent.stop_scoring=never"):
+        with pytest.raises(ConfigError, match=bad.split("=")[0].split(".")[1]):
+            apply_overrides(RunConfig(), [bad])
+
+
+def test_configs_saved_by_earlier_versions_still_load() -> None:
+    """A run folder from before env.reward existed was trained with metre rewards; env.pano is gone."""
+    old = to_dict(RunConfig())
+    del old["env"]["reward"]
+    old["env"]["pano"] = True
+    cfg = from_dict(RunConfig, old)
+    assert cfg.env.reward == "distance" and RunConfig().env.reward == "sign"
+    old["env"]["colour"] = "red"
+    with pytest.raises(ConfigError, match="colour"):
+        from_dict(RunConfig, old)
 
 
 def test_candidate_positions_are_where_the_candidates_are(tmp_path) -> None:
@@ -216,3 +231,21 @@ def test_stop_recognition_loss_balances_the_classes_and_skips_inactive_steps() -
     assert got.item() == pytest.approx(0.5 * positives + 0.5 * negatives, rel=1e-6)
     only_negatives = stop_recognition_loss([torch.tensor([1.0])], [np.array([False])], [np.array([True])])
     assert only_negatives.item() == pytest.approx(0.5 * bce(1.0, 0), rel=1e-6)
+
+
+def test_stop_scored_as_a_node_equals_that_nodes_score_plus_the_learned_offset() -> None:
+    from soonav.agents.encoders import ActionScorer
+
+    torch.manual_seed(0)
+    scorer = ActionScorer(4)
+    state, cands = torch.randn(2, 4), torch.randn(2, 3, 4)
+    mask = torch.ones(2, 3, dtype=torch.bool)
+    here = cands[:, 1]
+    with torch.no_grad():
+        scorer.stop.zero_()
+        logits = scorer(state, cands, mask, here)
+        assert torch.allclose(logits[:, 0], logits[:, 2])  # STOP scores exactly like node 1 (offset 0)
+        scorer.stop.fill_(0.5)
+        assert not torch.allclose(scorer(state, cands, mask, here)[:, 0], logits[:, 2])
+        constant = scorer(state, cands, mask)[:, 0]
+        assert torch.allclose(constant, scorer(state, cands * 0, mask)[:, 0])  # no node in it

@@ -10,6 +10,7 @@ from conftest import line_graph
 
 from soonav.datasets.episode import Episode, Target
 from soonav.env import STOP, EnvConfig, SoonEnv
+from soonav.env.env import UNSEEN
 from soonav.env.teachers import exploration_teacher
 from soonav.features.base import CachedFeatures
 from soonav.scenes.graph import NavGraph
@@ -330,3 +331,70 @@ def test_soon_trajectories_score_with_official_metrics(real_data, real_graphs, o
         # test items carry no targets: the goal is the start, so NE is the final distance from it
         assert s.nav_error == pytest.approx(g.distance(t.path[-1], ep.start))
         assert s.loc_success == 0.0
+
+
+# --- compiled kernels against plain numpy / networkx ------------------------------------------
+def test_candidate_kernel_matches_the_numpy_formulas(real_graphs, object_features):
+    """fill_candidates is one pass over what the plain numpy gathers compute (bit for bit)."""
+    from soonav.env.kernels import fill_candidates
+    from soonav.env.tables import SceneTables
+    from soonav.scenes.geometry import NUM_VIEWS, wrap_angle
+
+    t = SceneTables(object_features)
+    scans = real_graphs.scans()[:3]
+    t.add(real_graphs.get(s) for s in scans)
+    rng = np.random.default_rng(0)
+    gnode = rng.integers(0, t.total, 40)
+    heading = rng.uniform(0, 2 * math.pi, 40)
+    k = int(t.deg[gnode].max())
+    node, view, rel, elev, dist, feat = fill_candidates(
+        gnode, heading, k, t.nbr, t.view, t.row, t.trig, t.heading, t.elevation, t.distance, t.flat, 3
+    )
+    mask = t.nbr[gnode, :k] >= 0
+    assert np.array_equal(node, t.nbr[gnode, :k]) and np.array_equal(view, t.view[gnode, :k])
+    want_rel = wrap_angle(t.heading[gnode, :k] - heading[:, None]).astype(np.float32) * mask
+    np.testing.assert_allclose(rel, want_rel, atol=1e-6)
+    assert np.array_equal(elev, t.elevation[gnode, :k]) and np.array_equal(dist, t.distance[gnode, :k])
+    rows = np.where(mask, gnode[:, None] * NUM_VIEWS + t.view[gnode, :k], len(t.flat) - 1)
+    assert np.array_equal(feat[:, :, : t.dim], t.flat[rows])
+    e = t.elevation[gnode, :k]
+    base = np.stack([np.sin(want_rel), np.cos(want_rel), np.sin(e), np.cos(e)], axis=-1) * mask[:, :, None]
+    np.testing.assert_allclose(feat[:, :, t.dim :], np.tile(base, (1, 1, 3)), atol=1e-6)
+
+
+def test_explored_path_kernel_matches_networkx(real_graphs):
+    import networkx as nx
+
+    from soonav.env.kernels import explored_path
+
+    def explored_dijkstra(indptr, indices, data, visited, start, target):
+        hop = np.where(visited, 0, UNSEEN).astype(np.int64)
+        return explored_path(
+            indptr.astype(np.int64), indices.astype(np.int64), data, 0, len(visited), hop, UNSEEN, start, target
+        )
+
+    rng = np.random.default_rng(1)
+    for scan in real_graphs.scans()[:6]:
+        g = real_graphs.get(scan)
+        visited = rng.random(len(g)) < 0.3
+        start = int(rng.choice(np.flatnonzero(visited))) if visited.any() else 0
+        visited[start] = True
+        explored = nx.Graph()
+        a = g.adjacency.tocoo()
+        for i, j, w in zip(a.row, a.col, a.data):
+            if visited[i] or visited[j]:
+                explored.add_edge(int(i), int(j), weight=float(w))
+        lengths = nx.single_source_dijkstra_path_length(explored, start)
+        for target in list(lengths)[:: max(len(lengths) // 10, 1)]:
+            path = explored_dijkstra(g.adjacency.indptr, g.adjacency.indices, g.adjacency.data, visited, start, target)
+            assert path[0] == start and path[-1] == target
+            hops = sum(explored[u][v]["weight"] for u, v in zip(path[:-1], path[1:]))  # every hop explored
+            assert hops == pytest.approx(lengths[target])
+        alone = np.zeros(len(g), dtype=bool)
+        alone[start] = True
+        far = [v for v in range(len(g)) if g.dist[start, v] > 0 and not g.is_edge(g.viewpoints[start], g.viewpoints[v])]
+        if far:  # a node two edges away cannot be reached through a graph with only the start visited
+            assert (
+                len(explored_dijkstra(g.adjacency.indptr, g.adjacency.indices, g.adjacency.data, alone, start, far[0]))
+                == 0
+            )

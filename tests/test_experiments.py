@@ -35,6 +35,12 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
                 assert 0.0 <= v <= 1.0
     md = (out / "report.md").read_text()
     assert "Published (SOON paper" in md and "different data" in md
+    assert "## Where the agents stop" in md
+    stopping = {r["label"]: r["splits"] for r in report["stopping"]}
+    assert set(stopping) == {v.label for v in TABLE3.variants}
+    for cells in stopping.values():
+        for c in cells.values():
+            assert 0.0 <= c["stopped_on_target"] <= c["reached"] <= 1.0 and c["episodes"] > 0
     figures = [p for p in report["figures"]]
     assert any("curve_SR" in f for f in figures) and any("episode_0" in f for f in figures)
     assert any("figure5.png" in f for f in figures)
@@ -42,6 +48,7 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     bench = report["data"]
     gbe_run = next(r["run_dir"] for r in report["runs"] if r["label"] == "GBE")
     sub = Path(gbe_run) / "predictions" / "test.json"
+    assert json.loads((Path(gbe_run) / "config.json").read_text())["train"]["best_metric"] == "val_unseen_house/SPL"
     assert main(["eval", "--strict", "--annotations", f"{bench}/FAO/test.json", "--submission", str(sub)]) == 0
     # a second run re-uses the finished runs instead of training again
     assert main(["demo", "--budget", "tiny", "--out", str(out)]) == 0
@@ -82,3 +89,16 @@ def test_overrides_may_follow_options(cache, capsys):
     assert "agent.hidden" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main(["data", "check", "stray"])
+
+
+def test_checkpoints_are_selected_on_the_unseen_validation_split_never_test():
+    from types import SimpleNamespace
+
+    from soonav.experiments.runner import monitor_split
+
+    def bench(*splits):
+        return SimpleNamespace(eval_splits=list(splits))
+
+    assert monitor_split(bench("val_seen_instrs", "val_seen_house", "val_unseen_house", "test")) == "val_unseen_house"
+    assert monitor_split(bench("val_seen", "val_unseen")) == "val_unseen"
+    assert monitor_split(bench("val_seen_house", "test")) == "val_seen_house"

@@ -105,3 +105,24 @@ def test_r2r_metrics_single_goal():
     assert s.nav_error == 8.0 and s.success == 0.0 and s.oracle_error == 4.0 and s.oracle_success == 0.0
     s = r2r_score(g, ep, ["v0", "v1", "v3", "v1", "v2"])
     assert s.success == 1.0 and s.spl == pytest.approx(6.0 / 14.0)
+
+
+def test_stop_summary_separates_walking_past_from_never_reaching():
+    from soonav.evaluation.stopping import stop_summary
+
+    it = item()  # targets v2 and v3
+    trajs = [
+        Trajectory(it.instr_id, ("v0", "v1", "v2")),  # reached, stopped on it
+        Trajectory(it.instr_id, ("v0", "v1", "v3", "v1")),  # walked past
+        Trajectory(it.instr_id, ("v0", "v1")),  # never reached
+        Trajectory(it.instr_id, ("v0", "v1", "v2", "v1", "v3")),  # went on to the other target
+        Trajectory("unknown", ("v0", "v2")),  # not an annotated item: not counted
+    ]
+    got = stop_summary([it], trajs)
+    assert got == {
+        "episodes": 4.0,
+        "reached": 0.75,
+        "stopped_on_target": 0.5,
+        "stopped_when_reached": pytest.approx(2 / 3),
+        "walked_past": 0.25,
+    }

@@ -9,8 +9,6 @@ through its explored graph, every hop recorded (GBE's graph action space).
 
 from __future__ import annotations
 
-import heapq
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -18,11 +16,11 @@ from typing import Protocol
 import numpy as np
 
 from soonav.datasets.episode import Episode
+from soonav.env.kernels import far_moves, fill_candidates
 from soonav.env.tables import SceneTables
 from soonav.errors import DataError
 from soonav.evaluation.trajectory import Trajectory
 from soonav.features.base import ViewFeatures
-from soonav.scenes.geometry import wrap_angle
 from soonav.scenes.graph import NavGraph
 
 STOP = -1
@@ -219,45 +217,6 @@ class SoonEnv:
         return self._node.copy()
 
     # --- moving ---------------------------------------------------------------------------
-    def _explored_path(self, b: int, target: int) -> list[int]:
-        """Shortest path from the agent's node to ``target`` through its explored graph.
-
-        The explored graph holds the edges with a visited end. The scan's own shortest path is
-        used when all its edges are explored (it is then also the shortest explored path);
-        otherwise Dijkstra runs over the explored edges (ties broken by node index).
-        """
-        g, start = self._graph[b], int(self._node[b])
-        path = g.path_indices(start, target)
-        row = self._visit_hop[b]
-        if (np.minimum(row[path[:-1]], row[path[1:]]) < UNSEEN).all():
-            return path
-        visited = (row < UNSEEN).tolist()
-        adj = self.tables.adjacency_lists(g.scan)
-        best = {start: 0.0}
-        prev: dict[int, int] = {}
-        heap = [(0.0, start)]
-        done: set[int] = set()
-        while heap:
-            d, u = heapq.heappop(heap)
-            if u in done:
-                continue
-            done.add(u)
-            if u == target:
-                break
-            vu = visited[u]
-            for v, w in adj[u]:
-                if vu or visited[v]:
-                    nd = d + w
-                    if nd < best.get(v, math.inf) - 1e-9:
-                        best[v], prev[v] = nd, u
-                        heapq.heappush(heap, (nd, v))
-        if target not in done:  # pragma: no cover - observed nodes are always reachable
-            raise ValueError(f"agent {b}: node {target} is not reachable through the explored graph")
-        path = [target]
-        while path[-1] != start:
-            path.append(prev[path[-1]])
-        return path[::-1]
-
     def _check(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Validate actions; returns (one-hop mask, graph-move mask)."""
         bad = active & ((actions < STOP) | (actions >= self._size))
@@ -284,35 +243,33 @@ class SoonEnv:
         return adjacent, far
 
     def _walk(self, actions: np.ndarray, adjacent: np.ndarray, far: np.ndarray) -> None:
-        """Execute all moves in one vectorised pass: every hop (agent, source, destination,
-        hop number) of one-hop agents and of graph moves (paths through the explored graph)."""
+        """Execute all moves: one-hop agents in one vectorised pass; graph moves along the
+        shortest path through the agent's explored graph (the edges with a visited end; ties
+        as a (distance, node) heap breaks them). Every hop (agent, node, hop number) is recorded."""
+        t = self.tables
         one = np.flatnonzero(adjacent)
-        far_rows: list[int] = []
-        far_dest: list[int] = []
-        for r in np.flatnonzero(far).tolist():
-            path = self._explored_path(r, int(actions[r]))
-            far_rows.extend([r] * (len(path) - 1))
-            far_dest.extend(path[1:])
-        row = np.concatenate([one, np.asarray(far_rows, dtype=np.int64)])
-        if not row.size:
+        far_agents = np.flatnonzero(far)
+        far_rows, far_dst, far_hop, last_src, last_hop, failed = far_moves(
+            t.csr_indptr, t.csr_indices, t.csr_weights, self._offset, self._size, self._visit_hop, UNSEEN,
+            self._node, actions, far_agents, self._hops,
+        )  # fmt: skip
+        if failed >= 0:  # pragma: no cover - observed nodes are always reachable
+            raise ValueError(f"agent {failed}: node {actions[failed]} is not reachable through the explored graph")
+        ends = np.concatenate([one, far_agents])
+        if not ends.size:
             return
-        dst = np.concatenate([actions[one], np.asarray(far_dest, dtype=np.int64)])
-        order = np.argsort(row, kind="stable")  # per agent, hops in walking order
-        row, dst = row[order], dst[order]
-        first = np.r_[True, row[1:] != row[:-1]]
-        last = np.r_[row[1:] != row[:-1], True]
-        start_idx = np.flatnonzero(first)
-        rank = np.arange(len(row)) - np.repeat(start_idx, np.diff(np.r_[start_idx, len(row)]))
-        src = np.where(first, self._node[row], np.r_[0, dst[:-1]])
-        gsrc = self._offset[row] + src
-        k = np.argmax(self.tables.nbr[gsrc] == dst[:, None], axis=1)
-        hop = self._hops[row] + rank + 1
-        ends = row[last]
-        self._heading[ends] = self.tables.heading[gsrc[last], k[last]]
-        self._node[ends] = dst[last]
-        self._hops[ends] = hop[last]
-        self._mark(row, dst, hop)
-        self._hop_log.append((row, dst))
+        src = np.concatenate([self._node[one], last_src])  # the last hop of each agent
+        dst = actions[ends]
+        gsrc = self._offset[ends] + src
+        k = np.argmax(t.nbr[gsrc] == dst[:, None], axis=1)
+        self._heading[ends] = t.heading[gsrc, k]
+        row = np.concatenate([one, far_rows])
+        hop = np.concatenate([self._hops[one] + 1, far_hop])
+        self._hops[ends] = np.concatenate([self._hops[one] + 1, last_hop])
+        self._node[ends] = dst
+        hop_dst = np.concatenate([actions[one], far_dst])
+        self._mark(row, hop_dst, hop)
+        self._hop_log.append((row, hop_dst))  # each agent's hops in walking order (paths() sorts stably)
 
     def step(
         self, actions: np.ndarray | Sequence[int], obj_direction: np.ndarray | None = None
@@ -361,20 +318,11 @@ class SoonEnv:
         t, cfg = self.tables, self.config
         gnode = self._offset + self._node
         k = max(int(t.deg[gnode].max(initial=0)), 1)
-        cand_node = t.nbr[gnode, :k]
+        cand_node, cand_view, rel_heading, elevation, distance, feature = fill_candidates(
+            gnode, self._heading, k, t.nbr, t.view, t.row, t.trig, t.heading, t.elevation, t.distance, t.flat,
+            cfg.angle_repeat,
+        )  # fmt: skip
         mask = cand_node >= 0
-        cand_view = t.view[gnode, :k]
-        rel_heading = wrap_angle(t.heading[gnode, :k] - self._heading[:, None]).astype(np.float32)
-        rel_heading[~mask] = 0.0
-        elevation = t.elevation[gnode, :k]
-        # [sin, cos] of (candidate heading - agent heading) from the tables' sines and cosines
-        base = t.trig[gnode, :k]  # a copy (fancy index); padding rows are all zero
-        sin_h, cos_h = base[:, :, 0].copy(), base[:, :, 1].copy()
-        sin_a, cos_a = np.sin(self._heading)[:, None], np.cos(self._heading)[:, None]
-        base[:, :, 0] = sin_h * cos_a - cos_h * sin_a
-        base[:, :, 1] = cos_h * cos_a + sin_h * sin_a
-        views = np.take(t.flat, t.row[gnode, :k], axis=0)
-        feature = np.concatenate([views, np.tile(base, (1, 1, cfg.angle_repeat))], axis=2)
         return Observation(
             episodes=self.episodes,
             node=self._node.copy(),
@@ -386,7 +334,7 @@ class SoonEnv:
             cand_view=cand_view,
             cand_heading=rel_heading,
             cand_elevation=elevation,
-            cand_distance=t.distance[gnode, :k],
+            cand_distance=distance,
             cand_feature=feature,
             position=t.position[gnode],
             heading=self._heading.copy(),

@@ -47,7 +47,6 @@ class SceneTables:
         self.dim = int(features.dim)
         self.offsets: dict[str, int] = {}
         self.graphs: dict[str, NavGraph] = {}
-        self._adjacency_lists: dict[str, list[list[tuple[int, float]]]] = {}
         self.total = 0
         self.width = 1
         self.nbr = np.full((0, 1), -1, dtype=np.int64)
@@ -58,6 +57,10 @@ class SceneTables:
         self.deg = np.zeros(0, dtype=np.int64)
         self.position = np.zeros((0, 3), dtype=np.float64)
         self.row = np.zeros((0, 1), dtype=np.int64)
+        # every loaded scan's edges as one CSR over global rows, neighbour indices local to the scan
+        self.csr_indptr = np.zeros(1, dtype=np.int64)
+        self.csr_indices = np.zeros(0, dtype=np.int64)
+        self.csr_weights = np.zeros(0, dtype=np.float64)
         self.trig = np.zeros((0, 1, 4), dtype=np.float32)
         # view features flattened to rows (node * 36 + view) plus a trailing zero row, which
         # padded candidates (view -1) gather; ``feat`` is the [N, 36, D] view of the same memory
@@ -66,16 +69,6 @@ class SceneTables:
 
     def __contains__(self, scan: object) -> bool:
         return scan in self.offsets
-
-    def adjacency_lists(self, scan: str) -> list[list[tuple[int, float]]]:
-        """Per node of a loaded scan: ``[(neighbour, edge length), ...]`` as Python lists (for searches)."""
-        lists = self._adjacency_lists.get(scan)
-        if lists is None:
-            adj = self.graphs[scan].adjacency
-            ind, data, ptr = adj.indices.tolist(), adj.data.tolist(), adj.indptr.tolist()
-            lists = [list(zip(ind[ptr[i] : ptr[i + 1]], data[ptr[i] : ptr[i + 1]])) for i in range(len(ptr) - 1)]
-            self._adjacency_lists[scan] = lists
-        return lists
 
     def add(self, graphs: Iterable[NavGraph]) -> None:
         """Load scans not yet present (features read once each); one reallocation per call."""
@@ -110,6 +103,16 @@ class SceneTables:
             self.offsets[g.scan] = self.total
             self.graphs[g.scan] = g
             self.total += len(g)
+        ptr, ind, wts = [self.csr_indptr[:-1]], [self.csr_indices], [self.csr_weights]
+        nnz = int(self.csr_indptr[-1])
+        for g in new:
+            adj = g.adjacency
+            ptr.append(adj.indptr[:-1].astype(np.int64) + nnz)
+            ind.append(adj.indices.astype(np.int64))
+            wts.append(adj.data.astype(np.float64))
+            nnz += adj.nnz
+        self.csr_indptr = np.concatenate([*ptr, [nnz]]).astype(np.int64)
+        self.csr_indices, self.csr_weights = np.concatenate(ind), np.concatenate(wts)
         valid = self.nbr >= 0
         # per candidate: its view's row in ``flat`` (padding: the zero row) and the sines and
         # cosines of its absolute heading and elevation (padding: all zero)

@@ -62,7 +62,7 @@ class Budget:
 BUDGETS = {
     "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
     "short": Budget(
-        "short", "default", iterations=300, batch_size=16, eval_every=100, eval_max_episodes=120, minutes=8
+        "short", "default", iterations=300, batch_size=16, eval_every=100, eval_max_episodes=120, minutes=10
     ),
     "full": Budget("full", "default", iterations=3000, batch_size=16, eval_every=500, eval_max_episodes=0, minutes=120),
 }

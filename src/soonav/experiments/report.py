@@ -10,10 +10,11 @@ from pathlib import Path
 from soonav.datasets.fao import fao_episodes
 from soonav.datasets.stats import dataset_stats, format_stats_table
 from soonav.evaluation.metrics import soon_score
+from soonav.evaluation.stopping import stop_summary
 from soonav.evaluation.submission import read_submission, validate_submission
 from soonav.experiments import paper
 from soonav.experiments.recipes import Budget, Recipe
-from soonav.experiments.runner import RunResult
+from soonav.experiments.runner import RunResult, monitor_split
 from soonav.io import write_json, write_text
 from soonav.training.data import Benchmark
 from soonav.viz.dataset_figures import plot_dataset_figures
@@ -128,22 +129,66 @@ def learning_curves(results: Sequence[RunResult], out: Path, split: str) -> list
     return paths
 
 
-def episode_pictures(result: RunResult, bench: Benchmark, split: str, out: Path, count: int = 4) -> list[Path]:
-    """Top-down pictures of a few episodes of one run: successes and failures."""
+def run_trajectories(result: RunResult, bench: Benchmark, split: str) -> list:
+    """The validated trajectories a run predicted for a split (empty when it wrote none)."""
     pred = result.run_dir / "predictions" / f"{split}.json"
     if not pred.exists():
         return []
+    checked = validate_submission(read_submission(pred), bench.splits[split], bench.graphs, file=str(pred))
+    return [t for trajs in checked.trajectories.values() for t in trajs]
+
+
+def stopping_rows(results: Sequence[RunResult], bench: Benchmark, splits: Sequence[str]) -> list[dict]:
+    """Per variant and split: how often the agent reached a target viewpoint and stopped on one
+    (:func:`soonav.evaluation.stopping.stop_summary`, mean over seeds)."""
+    per_variant: dict[str, dict[str, list[dict]]] = {}
+    for r in results:
+        cells = per_variant.setdefault(r.variant.label, {})
+        for split in splits:
+            trajs = run_trajectories(r, bench, split)
+            if trajs:
+                cells.setdefault(split, []).append(stop_summary(bench.splits[split], trajs))
+    rows = []
+    for label, cells in per_variant.items():
+        row = {"label": label, "splits": {}}
+        for split, runs in cells.items():
+            row["splits"][split] = {k: sum(x[k] for x in runs) / len(runs) for k in runs[0]}
+        rows.append(row)
+    return rows
+
+
+def format_stopping_table(rows: Sequence[dict], splits: Sequence[str]) -> str:
+    """Markdown: reached a target / stopped on one / stopped when reached (%), per split."""
+    head = (
+        "| agent | "
+        + " | ".join(f"{SPLIT_TITLES.get(s, s)}: reached / stopped on / stopped when reached" for s in splits)
+        + " |"
+    )
+    lines = [head, "|" + "---|" * (len(splits) + 1)]
+    for row in rows:
+        cells = []
+        for s in splits:
+            c = row["splits"].get(s)
+            cells.append(
+                "-"
+                if c is None
+                else f"{100 * c['reached']:.1f} / {100 * c['stopped_on_target']:.1f} / {100 * c['stopped_when_reached']:.0f}"
+            )
+        lines.append(f"| {row['label']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def episode_pictures(result: RunResult, bench: Benchmark, split: str, out: Path, count: int = 4) -> list[Path]:
+    """Top-down pictures of a few episodes of one run: successes and failures."""
     items = bench.splits[split]
-    checked = validate_submission(read_submission(pred), items, bench.graphs, file=str(pred))
     episodes = {(e.item_id, e.start_index): e for e in fao_episodes(items) if e.group_index == 0}
     by_id = {it.instr_id: it for it in items}
     scored = []
-    for iid, trajs in checked.trajectories.items():
-        for t in trajs:
-            ep = episodes.get((iid, t.start_index))
-            if ep is not None:
-                s = soon_score(bench.graphs.get(ep.scan), by_id[iid], t)
-                scored.append((s.success, ep, t, s))
+    for t in run_trajectories(result, bench, split):
+        ep = episodes.get((t.item_id, t.start_index))
+        if ep is not None:
+            s = soon_score(bench.graphs.get(ep.scan), by_id[t.item_id], t)
+            scored.append((s.success, ep, t, s))
     wins = [x for x in scored if x[0]][: count // 2]
     losses = [x for x in scored if not x[0]][: count - len(wins)]
     paths = []
@@ -168,7 +213,7 @@ def write_report(
     ours = table_rows(rows, recipe, splits, with_std=seeds > 1)
     text_table = format_text_table(ours, recipe, splits)
     figures = out / "figures"
-    monitor = "val_unseen_house" if "val_unseen_house" in bench.splits else splits[-1]
+    monitor = monitor_split(bench)
     curves = learning_curves(results, figures, monitor)
     last = [r for r in results if r.variant == recipe.variants[-1] and r.seed == 0]
     pictures = episode_pictures(last[0], bench, splits[-1], figures) if last else []
@@ -193,6 +238,17 @@ def write_report(
     ]
     if recipe.name == "table3":
         md += [f"Official challenge splits (SPEC): {json.dumps(paper.CHALLENGE)}", ""]
+    stopping = stopping_rows(results, bench, splits)
+    md += [
+        "## Where the agents stop",
+        "",
+        "Share of episodes whose path reached a target viewpoint, that stopped on one, and of the "
+        "reaching ones how many stopped there (%; mean over seeds). A low last figure means the agent "
+        "walks over the object without recognising it.",
+        "",
+        format_stopping_table(stopping, splits),
+        "",
+    ]
     md += ["## Figures", ""]
     md += [f"![{p.stem}](figures/{p.relative_to(figures)})" for p in curves + pictures + dataset_figs[:1]]
     md += ["", "## Dataset", "", "```", format_stats_table(stats), "```", ""]
@@ -222,6 +278,7 @@ def write_report(
                 for r in results
             ],
             "paper": {v.label: v.paper for v in recipe.variants},
+            "stopping": stopping,
             "figures": [str(p) for p in curves + pictures + dataset_figs],
             "dataset": stats,
         },

@@ -53,13 +53,23 @@ def column_splits(recipe: Recipe, bench: Benchmark) -> list[str]:
     return out
 
 
+def monitor_split(bench: Benchmark) -> str:
+    """The split checkpoints are selected on: the unseen-house validation split, never test."""
+    have = bench.eval_splits
+    for name in ("val_unseen_house", "val_unseen"):
+        if name in have:
+            return name
+    held = [s for s in have if s != "test"]
+    return (held or have)[-1]
+
+
 def run_config(
     variant: Variant,
     seed: int,
     bench_dir: Path,
     runs: Path,
     budget: Budget,
-    splits: Sequence[str],
+    monitor: str,
     overrides: Sequence[str],
 ) -> RunConfig:
     """The training config of one (variant, seed), in ``runs/<agent>-<config digest>-seed<k>``.
@@ -69,7 +79,6 @@ def run_config(
     granularity); checkpoints are selected on val_unseen_house, never on test.
     """
     config = RunConfig(agent_name=variant.agent, data=str(bench_dir))
-    monitor = "val_unseen_house" if "val_unseen_house" in splits else splits[-1]
     items = [
         *budget.overrides(),
         f"train.seed={seed}",
@@ -128,10 +137,11 @@ def run_recipe(
     replaced by a line per finished run).
     """
     bench = load_benchmark(str(bench_dir))
-    splits = column_splits(recipe, bench)
+    column_splits(recipe, bench)  # fails early, naming the split, when the benchmark lacks one
     jobs_list = [(v, s) for v in recipe.variants for s in range(seeds)]
     parallel = jobs > 1
-    configs = [run_config(v, s, bench_dir, runs, budget, splits, overrides) for v, s in jobs_list]
+    monitor = monitor_split(bench)
+    configs = [run_config(v, s, bench_dir, runs, budget, monitor, overrides) for v, s in jobs_list]
     results: dict[int, RunResult] = {}
     pending = []
     for k, ((variant, seed), config) in enumerate(zip(jobs_list, configs, strict=True)):

@@ -1,0 +1,177 @@
+"""Compiled inner loops of the environment (numba): building observations and graph moves.
+
+Each replaces a chain of small numpy calls (or a Python loop) with one pass; the results are
+exactly those of the plain versions they replace (tests compare them). Compiled on first use
+and cached beside this file.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def fill_candidates(
+    gnode: np.ndarray,
+    agent_heading: np.ndarray,
+    k: int,
+    nbr: np.ndarray,
+    view: np.ndarray,
+    row: np.ndarray,
+    trig: np.ndarray,
+    heading: np.ndarray,
+    elevation: np.ndarray,
+    distance: np.ndarray,
+    flat: np.ndarray,
+    angle_repeat: int,
+):
+    """The candidate arrays of a batch in one pass.
+
+    Returns ``cand_node``, ``cand_view`` (padding -1), relative heading, elevation and
+    distance ``[B, K]`` and the candidate features ``[B, K, D + 4 * repeat]``:
+    the view's feature row then ``[sin h, cos h, sin e, cos e]`` tiled (relative heading;
+    padding all zero).
+    """
+    b = gnode.shape[0]
+    dim = flat.shape[1]
+    width = dim + 4 * angle_repeat
+    cand_node = np.full((b, k), -1, dtype=np.int64)
+    cand_view = np.full((b, k), -1, dtype=np.int64)
+    rel = np.zeros((b, k), dtype=np.float32)
+    elev = np.zeros((b, k), dtype=np.float32)
+    dist = np.zeros((b, k), dtype=np.float32)
+    feature = np.zeros((b, k, width), dtype=np.float32)
+    two_pi = 2.0 * np.pi
+    for i in range(b):
+        g = gnode[i]
+        sa, ca = np.sin(agent_heading[i]), np.cos(agent_heading[i])
+        for j in range(k):
+            n = nbr[g, j]
+            if n < 0:
+                break
+            cand_node[i, j] = n
+            cand_view[i, j] = view[g, j]
+            r = (heading[g, j] - agent_heading[i] + np.pi) % two_pi - np.pi  # wrap_angle
+            rel[i, j] = r
+            elev[i, j] = elevation[g, j]
+            dist[i, j] = distance[g, j]
+            src = flat[row[g, j]]
+            out = feature[i, j]
+            for d in range(dim):
+                out[d] = src[d]
+            sh, ch = trig[g, j, 0], trig[g, j, 1]
+            s = np.float32(sh * ca - ch * sa)
+            c = np.float32(ch * ca + sh * sa)
+            se, ce = trig[g, j, 2], trig[g, j, 3]
+            for m in range(angle_repeat):
+                o = dim + 4 * m
+                out[o] = s
+                out[o + 1] = c
+                out[o + 2] = se
+                out[o + 3] = ce
+    return cand_node, cand_view, rel, elev, dist, feature
+
+
+@numba.njit(cache=True, nogil=True)
+def explored_path(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    weights: np.ndarray,
+    offset: int,
+    size: int,
+    visit_hop: np.ndarray,
+    unseen: int,
+    start: int,
+    target: int,
+) -> np.ndarray:
+    """Shortest path ``start -> target`` (local node indices of one scan, both ends included;
+    empty when unreachable) over the edges with a visited end (``visit_hop < unseen``).
+
+    The scan's CSR rows are ``indptr[offset + u]`` (neighbour indices local); ties go the way a
+    (distance, node) heap breaks them.
+    """
+    best = np.full(size, np.inf)
+    prev = np.full(size, -1, dtype=np.int64)
+    done = np.zeros(size, dtype=np.bool_)
+    best[start] = 0.0
+    heap = [(0.0, np.int64(start))]
+    found = False
+    while len(heap) > 0:
+        d, u = heapq.heappop(heap)
+        if done[u]:
+            continue
+        done[u] = True
+        if u == target:
+            found = True
+            break
+        vu = visit_hop[u] < unseen
+        for e in range(indptr[offset + u], indptr[offset + u + 1]):
+            v = np.int64(indices[e])
+            if vu or visit_hop[v] < unseen:
+                nd = d + weights[e]
+                if nd < best[v] - 1e-9:
+                    best[v] = nd
+                    prev[v] = u
+                    heapq.heappush(heap, (nd, v))
+    if not found:
+        return np.zeros(0, dtype=np.int64)
+    length = 1
+    v = target
+    while v != start:
+        v = prev[v]
+        length += 1
+    path = np.empty(length, dtype=np.int64)
+    v = target
+    for i in range(length - 1, -1, -1):
+        path[i] = v
+        v = prev[v]
+    return path
+
+
+@numba.njit(cache=True, nogil=True)
+def far_moves(
+    indptr: np.ndarray,
+    indices: np.ndarray,
+    weights: np.ndarray,
+    offsets: np.ndarray,
+    sizes: np.ndarray,
+    visit_hop: np.ndarray,
+    unseen: int,
+    node: np.ndarray,
+    actions: np.ndarray,
+    agents: np.ndarray,
+    hops: np.ndarray,
+):
+    """The hops of the graph moves of ``agents``: ``rows, dst, hop`` (agent, node, hop number; in
+    walking order per agent), each agent's last source node and last hop number, and the first agent whose target
+    is unreachable through its explored graph (-1: none; the arrays are then empty)."""
+    paths = []
+    total = 0
+    for i in range(agents.shape[0]):
+        r = agents[i]
+        p = explored_path(indptr, indices, weights, offsets[r], sizes[r], visit_hop[r], unseen, node[r], actions[r])
+        if p.shape[0] == 0:
+            empty = np.zeros(0, np.int64)
+            return empty, empty, empty, empty, empty, r
+        paths.append(p)
+        total += p.shape[0] - 1
+    rows = np.empty(total, dtype=np.int64)
+    dst = np.empty(total, dtype=np.int64)
+    hop = np.empty(total, dtype=np.int64)
+    last_src = np.empty(agents.shape[0], dtype=np.int64)
+    last_hop = np.empty(agents.shape[0], dtype=np.int64)
+    j = 0
+    for i in range(agents.shape[0]):
+        p = paths[i]
+        r = agents[i]
+        for m in range(1, p.shape[0]):
+            rows[j] = r
+            dst[j] = p[m]
+            hop[j] = hops[r] + m
+            j += 1
+        last_src[i] = p[p.shape[0] - 2]
+        last_hop[i] = hops[r] + p.shape[0] - 1
+    return rows, dst, hop, last_src, last_hop, -1
