@@ -35,9 +35,7 @@ class AgentConfig:
     use_vision: bool = True
     use_language: bool = True
     gcn_layers: int = 2
-    stop_scoring: str = (
-        "current_node"  # GBE's STOP: scored as the current node (current_node) or a learned constant (constant)
-    )
+    stop_scoring: str = "current_node"  # GBE's STOP: scored as the current node, or "constant" (a learned vector)
     ge_teacher: str = "nearest_frontier"  # GE labels: the paper's (nearest_frontier) or shortest_route (route cost)
     feedback: str = "mixed"  # follower IL rollouts: teacher (forcing), sample, or mixed (both each iteration)
     random_stop: float = 0.05  # random agent: stop probability per step

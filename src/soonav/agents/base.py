@@ -22,7 +22,12 @@ from soonav.env.teachers import exploration_teacher, reference_next_hop, shortes
 from soonav.evaluation.trajectory import Trajectory
 from soonav.training.losses import IGNORE, a2c_loss, imitation_loss, stop_recognition_loss
 
-TEACHERS = {"reference": reference_next_hop, "explore": exploration_teacher, "shortest_route": shortest_route_teacher}
+#: Teachers by name: the reference path's next hop (IL) and the GE teachers (``agent.ge_teacher``).
+TEACHERS = {
+    "reference": reference_next_hop,
+    "nearest_frontier": exploration_teacher,
+    "shortest_route": shortest_route_teacher,
+}
 
 
 @dataclass
@@ -149,7 +154,7 @@ class Agent(nn.Module):
     def rollout(self, env: SoonEnv, episodes: list[Episode], mode: str, teacher: str | None = None) -> Rollout:
         """Run episodes to the end choosing by ``mode`` (teacher | sample | greedy).
 
-        ``teacher`` (reference | explore) gives the supervised action at each step (needed for
+        ``teacher`` (a :data:`TEACHERS` name) gives the supervised action at each step (needed for
         ``mode="teacher"``); rewards, values and the localisation loss are recorded as well.
         """
         obs = env.reset(episodes)

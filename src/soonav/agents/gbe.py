@@ -14,9 +14,12 @@ node (its features, ``d = 0``) plus a learned offset (``agent.stop_scoring=curre
 stopping is "the node that matches the description is this one", learned from every
 supervised move rather than from the rare STOP labels alone; ``constant`` scores STOP from
 ``f~`` and a learned vector only, which at short budgets barely tells a target from any
-other node (measured: STOP chosen at 4-7% of target viewpoints vs 3% elsewhere). Training: ``l1 IL + l2 A2C + l3 GE + L_loc``; GE
-supervises the agent's own sampled trajectory with the exploration teacher (the frontier
-node nearest to a target, STOP at a target).
+other node (measured: STOP chosen at 4-7% of target viewpoints vs 3% elsewhere).
+
+Training: ``l1 IL + l2 A2C + l3 GE + L_loc`` plus the stop-recognition loss every learned
+agent has; GE supervises the agent's own sampled trajectory with the exploration teacher
+(``agent.ge_teacher``: the paper's frontier node nearest to a target, or the route-cost
+``shortest_route``; STOP at a target).
 """
 
 from __future__ import annotations
@@ -98,8 +101,7 @@ class GBE(LearnedAgent):
     def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
         il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
         explore = self.weight("rl") > 0 or self.weight("ge") > 0
-        teacher = "explore" if self.config.ge_teacher == "nearest_frontier" else "shortest_route"
-        sampled = self.rollout(env, episodes, "sample", teacher) if explore else None
+        sampled = self.rollout(env, episodes, "sample", self.config.ge_teacher) if explore else None
         return self.losses(
             il=(il,) if il is not None else (),
             rl=sampled if self.weight("rl") > 0 else None,
