@@ -24,8 +24,7 @@ import numpy as np
 import torch
 
 from soonav.agents import AGENTS
-from soonav.agents.base import StepOutput
-from soonav.agents.gbe import GBE
+from soonav.agents.gbe import GBE, Plan, candidate_positions
 from soonav.agents.graph_planner import graph_output
 from soonav.config import RunConfig, apply_overrides
 from soonav.env import Observation
@@ -38,25 +37,24 @@ class PerEpisodeGBE(GBE):
 
     def reset(self, episodes) -> None:
         super().reset(episodes)
-        self.graphs = [{"slots": {}, "visited": {}, "seen": {}, "edges": set()} for _ in episodes]
+        self.graphs = [{"slots": {}, "visited": {}, "seen": {}, "edges": set(), "pos": {}} for _ in episodes]
 
-    def step(self, obs: Observation) -> StepOutput:
-        pano, cand_feats = self.visual(obs)
-        views = self.views.project(pano)
-        own = torch.tanh(self.node_proj(self.views(views, self.summary)))
-        cands = self.cands(cand_feats)
-        outs, all_nodes, fronts, feats_list = [], [], [], []
+    def plan(self, obs: Observation, own: torch.Tensor, cands: torch.Tensor) -> Plan:
+        where = candidate_positions(obs)
+        outs, all_nodes, fronts, feats_list, travel, current = [], [], [], [], [], []
         for b, g in enumerate(self.graphs):
             if not obs.done[b]:
                 cur = int(obs.node[b])
                 g["slots"].setdefault(cur, len(g["slots"]))
                 g["visited"][cur] = own[b]
+                g["pos"][cur] = obs.position[b]
                 for k, c in enumerate(obs.cand_node[b].tolist()):
                     if c < 0:
                         continue
                     g["slots"].setdefault(c, len(g["slots"]))
                     g["seen"].setdefault(c, []).append(cands[b, k])
                     g["edges"].add((min(cur, c), max(cur, c)))
+                    g["pos"][c] = where[b, k]
                 g["current"] = cur
             nodes = sorted(g["slots"], key=g["slots"].get)
             feats = torch.stack(
@@ -78,15 +76,17 @@ class PerEpisodeGBE(GBE):
             all_nodes.append(nodes)
             fronts.append([n_ not in g["visited"] for n_ in nodes])
             feats_list.append(feats)
+            travel.append([float(np.linalg.norm(g["pos"][n_] - g["pos"][cur])) for n_ in nodes])
+            current.append(g["slots"][cur])
         width = max(len(x) for x in all_nodes)
-        feats = torch.stack([torch.cat([f, f.new_zeros(width - len(f), f.shape[1])]) for f in feats_list])
-        frontier = torch.tensor([f + [False] * (width - len(f)) for f in fronts])
-        slots = np.array([x + [-1] * (width - len(x)) for x in all_nodes], dtype=np.int64)
-        self.h, self.c = self.cell(torch.stack(outs), (self.h, self.c))
-        state = self.cross(self.h, self.ctx, self.ctx_mask)
-        logits = self.scorer(state, feats, frontier)
-        nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), slots], axis=1)
-        return StepOutput(logits, nodes, state, views, self.value_head(state).squeeze(1))
+        return Plan(
+            graph=torch.stack(outs),
+            features=torch.stack([torch.cat([f, f.new_zeros(width - len(f), f.shape[1])]) for f in feats_list]),
+            frontier=torch.tensor([f + [False] * (width - len(f)) for f in fronts]),
+            travel=torch.tensor([t + [0.0] * (width - len(t)) for t in travel]),
+            current=torch.tensor(current),
+            slots=np.array([x + [-1] * (width - len(x)) for x in all_nodes], dtype=np.int64),
+        )
 
 
 def measure(agent: str, iterations: int, batch: int, threads: int, warmup: int = 2) -> dict:

@@ -24,6 +24,8 @@ agent has; GE supervises the agent's own sampled trajectory with the exploration
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from torch import nn
@@ -46,6 +48,18 @@ def candidate_positions(obs: Observation) -> np.ndarray:
         [np.sin(heading) * np.cos(elevation), np.cos(heading) * np.cos(elevation), np.sin(elevation)], axis=2
     )
     return obs.position[:, None, :] + obs.cand_distance[:, :, None] * direction
+
+
+@dataclass
+class Plan:
+    """What the graph planner gives the decision, per agent (N slots, padded)."""
+
+    graph: torch.Tensor  # f_g [B, H]: mean of M over the current node and its neighbours
+    features: torch.Tensor  # V [B, N, H]
+    frontier: torch.Tensor  # [B, N] bool: observed, unvisited (the move actions)
+    travel: torch.Tensor  # [B, N] straight-line metres from the current node
+    current: torch.Tensor  # [B] int64: the current node's slot
+    slots: np.ndarray  # [B, N] int64: each slot's graph node (-1 padding)
 
 
 class GBE(LearnedAgent):
@@ -74,29 +88,37 @@ class GBE(LearnedAgent):
         self.c = torch.zeros_like(self.summary)
 
     def step(self, obs: Observation) -> StepOutput:
-        assert self.memory is not None, "reset() first"
         pano, cand_feats = self.visual(obs)
         views = self.views.project(pano)
         own = torch.tanh(self.node_proj(self.views(views, self.summary)))
-        self.memory.update(
-            ~obs.done, obs.node, obs.cand_node, own, self.cands(cand_feats), obs.position, candidate_positions(obs)
-        )
-        feats, mask = self.memory.features()
-        m = self.gcn(feats, normalised_adjacency(self.memory.adjacency(), mask))
-        local = torch.from_numpy(self.memory.local()).to(self.device)
-        self.h, self.c = self.cell(torch.cat([graph_output(m, local), own], dim=1), (self.h, self.c))
+        plan = self.plan(obs, own, self.cands(cand_feats))
+        self.h, self.c = self.cell(torch.cat([plan.graph, own], dim=1), (self.h, self.c))
         state = self.cross(self.h, self.ctx, self.ctx_mask)
-        frontier = torch.from_numpy(self.memory.frontier()).to(self.device)
-        d = torch.from_numpy(self.memory.travel()).to(self.device, torch.float32).unsqueeze(2)
-        nodes_in = feats + self.travel(torch.cat([d / 10.0, 1.0 / (1.0 + d)], dim=2))
+        d = plan.travel.unsqueeze(2)
+        nodes_in = plan.features + self.travel(torch.cat([d / 10.0, 1.0 / (1.0 + d)], dim=2))
         here = None
         if self.config.stop_scoring == "current_node":  # "stop here" is scored like "go to" the current node
-            current = torch.from_numpy(self.memory.current.copy()).to(self.device)  # current changes in place
-            here = nodes_in[torch.arange(len(obs), device=self.device), current]
-        logits = self.scorer(state, nodes_in, frontier, here)
-        slots = self.memory.slot_nodes()
-        nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), slots], axis=1)
+            here = nodes_in[torch.arange(len(obs), device=self.device), plan.current]
+        logits = self.scorer(state, nodes_in, plan.frontier, here)
+        nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), plan.slots], axis=1)
         return StepOutput(logits, nodes, state, views, self.value_head(state).squeeze(1))
+
+    def plan(self, obs: Observation, own: torch.Tensor, cands: torch.Tensor) -> Plan:
+        """Update the explored graph with this step (``own [B, H]``, ``cands [B, K, H]``) and read it."""
+        assert self.memory is not None, "reset() first"
+        mem = self.memory
+        mem.update(~obs.done, obs.node, obs.cand_node, own, cands, obs.position, candidate_positions(obs))
+        feats, mask = mem.features()
+        m = self.gcn(feats, normalised_adjacency(mem.adjacency(), mask))
+        local = torch.from_numpy(mem.local()).to(self.device)
+        return Plan(
+            graph=graph_output(m, local),
+            features=feats,
+            frontier=torch.from_numpy(mem.frontier()).to(self.device),
+            travel=torch.from_numpy(mem.travel()).to(self.device, torch.float32),
+            current=torch.from_numpy(mem.current.copy()).to(self.device),  # a copy: it changes in place
+            slots=mem.slot_nodes(),
+        )
 
     def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
         il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
