@@ -1,8 +1,8 @@
 """Compiled inner loops of the environment (numba): building observations and graph moves.
 
-Each replaces a chain of small numpy calls (or a Python loop) with one pass; the results are
-exactly those of the plain versions they replace (tests compare them). Compiled on first use
-and cached beside this file.
+Each does in one compiled pass what a chain of small numpy calls (or a Python loop per agent)
+did; tests check them against the numpy formulas and networkx on real houses. Compiled on
+first use (a few seconds) and cached beside this file.
 """
 
 from __future__ import annotations
@@ -145,9 +145,10 @@ def far_moves(
     agents: np.ndarray,
     hops: np.ndarray,
 ):
-    """The hops of the graph moves of ``agents``: ``rows, dst, hop`` (agent, node, hop number; in
-    walking order per agent), each agent's last source node and last hop number, and the first agent whose target
-    is unreachable through its explored graph (-1: none; the arrays are then empty)."""
+    """The hops of the graph moves of ``agents``: ``rows, dst, hop`` (agent, node, hop number;
+    in walking order per agent), each agent's last source node and last hop number, and the
+    first agent whose target is unreachable through its explored graph (-1: none; the arrays
+    are then empty)."""
     paths = []
     total = 0
     for i in range(agents.shape[0]):
