@@ -103,6 +103,8 @@ def test_exploration_teacher_matches_graph_level_form(seed):
         b = 0
         want = exploration_choice_at(g, int(env.node[b]), [8, 5], env.frontier(b))
         assert exploration_teacher(env)[b] == want
+        route = shortest_route_choice_at(g, int(env.node[b]), [8, 5], np.flatnonzero(env.visited(b)))
+        assert shortest_route_teacher(env)[b] == route  # the batched and graph-level forms agree
         env.step(exploration_teacher(env))
     assert env.done.all() and env.trajectories()[0].path[-1] in ("v8", "v5")
 

@@ -263,9 +263,10 @@ class SoonEnv:
         gsrc = self._offset[ends] + src
         k = np.argmax(t.nbr[gsrc] == dst[:, None], axis=1)
         self._heading[ends] = t.heading[gsrc, k]
+        one_hop = self._hops[one] + 1
         row = np.concatenate([one, far_rows])
-        hop = np.concatenate([self._hops[one] + 1, far_hop])
-        self._hops[ends] = np.concatenate([self._hops[one] + 1, last_hop])
+        hop = np.concatenate([one_hop, far_hop])
+        self._hops[ends] = np.concatenate([one_hop, last_hop])
         self._node[ends] = dst
         hop_dst = np.concatenate([actions[one], far_dst])
         self._mark(row, hop_dst, hop)

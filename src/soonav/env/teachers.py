@@ -57,11 +57,20 @@ def shortest_route_choice_at(graph: NavGraph, node: int, targets: Sequence[int],
     goal, d = nearest_target_at(graph, node, targets)
     if d == 0.0 or not np.isfinite(d):
         return STOP
-    seen = {int(v) for v in visited}
-    for v in graph.path_indices(int(node), goal)[1:]:
-        if v not in seen:
-            return v
-    return exploration_choice_at(graph, node, targets, frontier=[])  # the whole route was walked already
+    unvisited = np.ones(len(graph), dtype=bool)
+    unvisited[np.asarray(visited, dtype=np.int64)] = False
+    first = first_unvisited_on_route(graph, int(node), goal, unvisited)
+    return first if first >= 0 else exploration_choice_at(graph, node, targets, frontier=[])
+
+
+def first_unvisited_on_route(graph: NavGraph, node: int, goal: int, unvisited: np.ndarray) -> int:
+    """The first node after ``node`` on its shortest path to ``goal`` with ``unvisited`` set (-1: none)."""
+    pred, v, first = graph.pred[node], goal, -1
+    while v != node:  # walk back from the goal; keep the unvisited node nearest the start
+        if unvisited[v]:
+            first = v
+        v = int(pred[v])
+    return first
 
 
 # --- batched over an environment -----------------------------------------------------------
@@ -116,13 +125,7 @@ def shortest_route_teacher(env: SoonEnv) -> np.ndarray:
     move = ~env.done & ~env._is_target[rows, node] & np.isfinite(env._to_target[rows, node])
     fallback = None
     for r in np.flatnonzero(move).tolist():
-        graph, unvisited = env._graph[r], env._visit_hop[r] == UNSEEN
-        pred, v = graph.pred[node[r]], int(goal[r])
-        first = -1
-        while v != node[r]:  # walk back from the goal; keep the unvisited node nearest the start
-            if unvisited[v]:
-                first = v
-            v = int(pred[v])
+        first = first_unvisited_on_route(env._graph[r], int(node[r]), int(goal[r]), env._visit_hop[r] == UNSEEN)
         if first < 0:
             fallback = exploration_teacher(env) if fallback is None else fallback
             first = int(fallback[r])
