@@ -102,3 +102,21 @@ def test_checkpoints_are_selected_on_the_unseen_validation_split_never_test():
     assert monitor_split(bench("val_seen_instrs", "val_seen_house", "val_unseen_house", "test")) == "val_unseen_house"
     assert monitor_split(bench("val_seen", "val_unseen")) == "val_unseen"
     assert monitor_split(bench("val_seen_house", "test")) == "val_seen_house"
+
+
+def test_regenerated_houses_get_new_run_folders_not_the_old_runs(tmp_path) -> None:
+    from soonav.experiments.recipes import BUDGETS, Variant
+    from soonav.experiments.runner import run_config
+    from soonav.io import write_json
+
+    def out(bench: Path) -> str:
+        return run_config(Variant("GBE", "gbe"), 0, bench, tmp_path / "runs", BUDGETS["tiny"], "test", ()).out
+
+    bench = tmp_path / "bench"
+    bench.mkdir()
+    plain = out(bench)  # no manifest: the config alone names the run
+    write_json(bench / "benchmark.json", {"name": "fao-synth", "generator_version": "3", "preset": "x", "seed": 0})
+    v3 = out(bench)
+    assert v3 != plain and out(bench) == v3  # stable for the same data
+    write_json(bench / "benchmark.json", {"name": "fao-synth", "generator_version": "4", "preset": "x", "seed": 0})
+    assert out(bench) not in (v3, plain)

@@ -252,6 +252,9 @@ def test_cli_and_stats(tmp_path, capsys):
     stats = benchmark_stats(tmp_path / "b")
     assert stats["houses"] == 3 and stats["splits"]["train"]["episodes"] > 0
     assert 25 <= stats["words"]["full"] <= 50
+    # annotation density near REVERIE's (MP3D_STATS.md: 2.7 objects per viewpoint, 2 target viewpoints per object)
+    assert 1.5 <= stats["objects_per_viewpoint"]["mean"] <= 4.5
+    assert 1 <= stats["target_viewpoints_median"] <= 3
 
 
 # --- description quality: a scan for the defects templates are prone to --------------------------------

@@ -63,6 +63,21 @@ def monitor_split(bench: Benchmark) -> str:
     return (held or have)[-1]
 
 
+def data_identity(bench_dir: Path) -> dict | None:
+    """What a generated benchmark's folder holds (generator version, preset, seed); None for other data.
+
+    Part of a run's identity: regenerating the houses with a newer generator under the same
+    path must train new runs, not re-use ones trained on the old houses.
+    """
+    try:
+        manifest = read_json(Path(bench_dir) / "benchmark.json")
+    except Exception:  # no manifest (a user's own folder): the path alone identifies it
+        return None
+    if not isinstance(manifest, dict) or "generator_version" not in manifest:
+        return None
+    return {k: manifest.get(k) for k in ("name", "generator_version", "preset", "seed")}
+
+
 def run_config(
     variant: Variant,
     seed: int,
@@ -89,7 +104,11 @@ def run_config(
     if variant.agent == "random":
         items.append("train.iterations=0")
     apply_overrides(config, items)
-    digest = hashlib.sha1(json.dumps(to_dict(config), sort_keys=True).encode()).hexdigest()[:8]
+    identity = to_dict(config)
+    data = data_identity(bench_dir)
+    if data is not None:  # generated data: its version too (runs on real data keep their names)
+        identity = {"config": identity, "data": data}
+    digest = hashlib.sha1(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:8]
     config.out = str(runs / f"{variant.agent}-{digest}-seed{seed}")
     return config
 

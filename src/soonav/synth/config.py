@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 from soonav.errors import SoonavError
 
 #: Bump when the generator's output changes for the same seed and preset.
-GENERATOR_VERSION = "3"
+GENERATOR_VERSION = "4"
 
 
 @dataclass(frozen=True)
@@ -26,8 +26,13 @@ class SynthConfig:
     val_seen_instrs_share: float = 0.1  # share of train items re-used with new starts
     starts: int = 10  # start points per item
     groups: int = 1  # instruction groups (paraphrases) per item
-    visibility_radius: float = 4.0  # objects annotated from viewpoints in the same room within this
-    door_radius: float = 3.5  # ... or seen through an open door within this
+    # Objects are annotated from viewpoints of their room within this, or through an open door
+    # within door_radius. 2.5 m comes near REVERIE (MP3D_STATS.md): 3.2 objects visible per
+    # viewpoint (REVERIE 2.7) and a median of 2 target viewpoints per object (REVERIE 2).
+    # Version 3 used 4.0 / 3.5 m: 5.6 objects per viewpoint, 4 target viewpoints per object,
+    # and a success region over 10-11% of a house, so a blind agent succeeded 10% of the time.
+    visibility_radius: float = 2.5
+    door_radius: float = 2.5
     min_start_distance: float = 18.0  # FAO protocol (x0.8 after every 5 failures)
 
 

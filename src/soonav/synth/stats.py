@@ -23,8 +23,10 @@ def benchmark_stats(root: str | os.PathLike) -> dict:
     sizes = [len(g) for g in graphs.values()]
     names: dict[str, Counter] = {}
     n_objects = 0
-    for scan in graphs:
+    per_viewpoint: list[int] = []  # objects visible from each viewpoint (REVERIE: mean 2.7, median 1)
+    for scan, graph in graphs.items():
         index = objects.get(scan)
+        per_viewpoint += [len(index.objects_at(vp)) for vp in graph.viewpoints]
         by_name = Counter(index.by_viewpoint[vps[0]][o].name for o, vps in index.by_object.items())
         names[scan] = by_name
         n_objects += sum(by_name.values())
@@ -41,10 +43,11 @@ def benchmark_stats(root: str | os.PathLike) -> dict:
         "degree_mean": float(np.mean([2 * g.num_edges / len(g) for g in graphs.values()])),
         "objects_visible": n_objects,
         "categories": len(categories),
+        "objects_per_viewpoint": {"mean": float(np.mean(per_viewpoint)), "median": float(np.median(per_viewpoint))},
         "splits": {},
     }
     words = {p: [] for p in PARTS}
-    lengths, hops, starts_18, ambiguous, n_targets = [], [], [], 0, 0
+    lengths, hops, starts_18, ambiguous, n_targets, target_vps = [], [], [], 0, 0, []
     for split in SPLITS:
         items = read_fao(root / "FAO" / f"{split}.json")
         episodes = sum(len(it.paths) * len(it.instructions) for it in items)
@@ -60,12 +63,14 @@ def benchmark_stats(root: str | os.PathLike) -> dict:
                 hops.append(len(path) - 1)
                 starts_18.append(graph.dist[graph.idx(path[0]), target_idx].min() >= 18.0)
             n_targets += 1
+            target_vps.append(len(set(it.target_viewpoints)))
             ambiguous += names[it.scan][it.targets[0].obj_name] > 1
     out["words"] = {p: float(np.mean(w)) for p, w in words.items()}
     out["trajectory_m"] = float(np.mean(lengths))
     out["hops"] = float(np.mean(hops))
     out["starts_at_least_18m"] = float(np.mean(starts_18))
     out["name_ambiguous_share"] = ambiguous / max(n_targets, 1)
+    out["target_viewpoints_median"] = float(np.median(target_vps)) if target_vps else 0.0
     return out
 
 
@@ -77,6 +82,9 @@ def format_stats(stats: dict) -> str:
         f"(total {vp['total']}), mean edge {stats['edges_mean_m']:.2f} m, mean degree {stats['degree_mean']:.2f}",
         f"objects (visible) {stats['objects_visible']}, categories {stats['categories']}, "
         f"targets whose name alone is ambiguous {100 * stats['name_ambiguous_share']:.0f}%",
+        f"objects visible per viewpoint mean {stats['objects_per_viewpoint']['mean']:.1f} "
+        f"(median {stats['objects_per_viewpoint']['median']:.0f}), "
+        f"target viewpoints per object median {stats['target_viewpoints_median']:.0f}",
     ]
     lines += [f"  {s}: {c['items']} items, {c['episodes']} episodes" for s, c in stats["splits"].items()]
     lines.append("words per part: " + ", ".join(f"{p} {w:.1f}" for p, w in stats["words"].items()))
