@@ -38,6 +38,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("overrides", nargs="*")
     d.set_defaults(func=run_demo, recipe="table3", data="fao-synth", data_root=None, seeds=1)
 
+    w = sub.add_parser(
+        "probe-words",
+        help="does a trained agent follow the words? SR with its own and with another object's description",
+    )
+    w.add_argument("runs", nargs="+", help="run folders (soonav train / benchmark outputs)")
+    w.add_argument("--split", default="test")
+    w.add_argument("--checkpoint", default="last", choices=("last", "best"), help="last = the model the tables score")
+    w.add_argument("--seed", type=int, default=0, help="which donor each episode gets")
+    w.add_argument("--json", help="also write the rows to this JSON file")
+    w.set_defaults(func=run_probe_words)
+
 
 def run_benchmark(args: argparse.Namespace) -> int:
     """Resolve the data, train every variant, print the table and write the report."""
@@ -71,3 +82,27 @@ def run_demo(args: argparse.Namespace) -> int:
         flush=True,
     )
     return run_benchmark(args)
+
+
+PROBE_COLUMNS = ("run", "episodes", "own", "swapped_own", "swapped_told", "own_told")
+
+
+def run_probe_words(args: argparse.Namespace) -> int:
+    """Print one row per run: success (%) with its own words and with a donor object's."""
+    from soonav.evaluation.tables import format_table
+    from soonav.experiments.words_probe import probe_run
+    from soonav.io import write_json
+
+    rows = []
+    for run in args.runs:
+        rows.append({"run": Path(run).name, **probe_run(run, args.split, args.seed, args.checkpoint)})
+        print(f"probed {run}", flush=True)
+    shown = [{k: (int(v) if k == "episodes" else v) for k, v in r.items()} for r in rows]
+    print(format_table(shown, PROBE_COLUMNS))
+    print(
+        "SR in % on the own object (own, swapped_own) and on the object whose description was swapped in "
+        "(swapped_told; own_told is how often the agent ends there with its own words)"
+    )
+    if args.json:
+        write_json(args.json, rows, indent=1)
+    return 0

@@ -41,16 +41,17 @@ def objects_folder(annotations: Path, root: str | None) -> Path:
 
 
 def load_agent(
-    name: str, run_dir: str | os.PathLike | None, objects: Path, device: str = "cpu"
+    name: str, run_dir: str | os.PathLike | None, objects: Path, device: str = "cpu", checkpoint: str = "best"
 ) -> tuple[Agent, ViewFeatures, RunConfig]:
-    """An agent ready to act with its features: a run directory's best checkpoint, or untrained ``random``."""
+    """An agent ready to act with its features: a run directory's ``checkpoint`` (``best`` or ``last``),
+    or untrained ``random``."""
     if run_dir is None:
         if name != "random":
             raise DataError(f"agent '{name}' needs --checkpoint RUN_DIR (only random runs without one)")
         config = RunConfig(agent_name="random", features=FeatureConfig(kind="zero"))
         return make_agent("random", config.agent, Vocab([]), 1), ZeroFeatures(1), config
     run = Path(run_dir)
-    config, vocab, state = load_run(run)
+    config, vocab, state = load_run(run, checkpoint)
     if config.agent_name != name:
         raise DataError(f"the run trained '{config.agent_name}', not '{name}'", file=str(run / "config.json"))
     if state is None:
