@@ -120,3 +120,47 @@ def test_regenerated_houses_get_new_run_folders_not_the_old_runs(tmp_path) -> No
     assert v3 != plain and out(bench) == v3  # stable for the same data
     write_json(bench / "benchmark.json", {"name": "fao-synth", "generator_version": "4", "preset": "x", "seed": 0})
     assert out(bench) not in (v3, plain)
+
+
+def test_workers_end_when_the_benchmark_process_is_killed(tmp_path) -> None:
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pidfile = tmp_path / "worker.pid"
+    script = f"""
+import multiprocessing, os, time
+from concurrent.futures import ProcessPoolExecutor
+from soonav.experiments.runner import exit_with_parent
+pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"), initializer=exit_with_parent,
+                           initargs=(os.getpid(), 0.2))
+pool.submit(time.sleep, 120)
+time.sleep(1.0)
+open({str(pidfile)!r}, "w").write(str(next(iter(pool._processes))))
+time.sleep(120)
+"""
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.time() + 60
+        while not pidfile.exists() or not pidfile.read_text():
+            assert time.time() < deadline and parent.poll() is None, "the worker never started"
+            time.sleep(0.1)
+        worker = int(pidfile.read_text())
+        os.kill(parent.pid, signal.SIGKILL)  # no clean-up code runs in the parent
+        parent.wait()
+        deadline = time.time() + 20
+        while time.time() < deadline:
+            try:
+                os.kill(worker, 0)
+            except ProcessLookupError:
+                return  # the worker ended by itself
+            if open(f"/proc/{worker}/stat").read().split()[2] == "Z":
+                return  # ended, waiting to be reaped
+            time.sleep(0.2)
+        os.kill(worker, signal.SIGKILL)
+        raise AssertionError("the worker outlived its parent")
+    finally:
+        if parent.poll() is None:
+            parent.kill()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -126,6 +128,22 @@ def _finished(run_dir: Path, config: RunConfig) -> dict | None:
     return None
 
 
+def exit_with_parent(parent: int, every: float = 1.0) -> None:
+    """Worker initializer: end this worker once the process that started it is gone.
+
+    Without it, killing ``soonav benchmark`` leaves its workers training their current runs to
+    the end. A run cut short has no ``DONE`` and is trained again next time.
+    """
+
+    def watch() -> None:
+        while True:
+            time.sleep(every)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def _train_job(config_data: dict, quiet: bool = False) -> tuple[dict, list[dict], float]:
     """Train one run in a worker process (``--jobs``); returns its final metrics, history and seconds."""
     from soonav.config import from_dict
@@ -194,7 +212,8 @@ def run_recipe(
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         log(f"training {len(pending)} run(s), {jobs} at a time")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(jobs, context, initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
             futures = {pool.submit(_train_job, to_dict(configs[k]), True): k for k in pending}
             for n, future in enumerate(as_completed(futures), 1):
                 k = futures[future]
