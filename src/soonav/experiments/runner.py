@@ -71,10 +71,10 @@ def data_identity(bench_dir: Path) -> dict | None:
     Part of a run's identity: regenerating the houses with a newer generator under the same
     path must train new runs, not re-use ones trained on the old houses.
     """
-    try:
-        manifest = read_json(Path(bench_dir) / "benchmark.json")
-    except Exception:  # no manifest (a user's own folder): the path alone identifies it
+    path = Path(bench_dir) / "benchmark.json"
+    if not path.exists():  # a user's own folder: the path alone identifies it
         return None
+    manifest = read_json(path)  # a malformed manifest is an error naming the file
     if not isinstance(manifest, dict) or "generator_version" not in manifest:
         return None
     return {k: manifest.get(k) for k in ("name", "generator_version", "preset", "seed")}

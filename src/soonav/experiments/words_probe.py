@@ -113,13 +113,15 @@ def probe_run(
 
     ``last`` (the default) is the final model, the one the results tables score.
     """
+    from soonav.config import RunConfig, from_dict
+    from soonav.io import read_json
     from soonav.training.data import load_benchmark
     from soonav.training.predict import load_agent
-    from soonav.training.trainer import load_run
 
-    config, _, _ = load_run(run_dir)
+    run = Path(run_dir)
+    config = from_dict(RunConfig, read_json(run / "config.json"))
     bench = load_benchmark(config.data)
-    agent, features, config = load_agent(config.agent_name, Path(run_dir), bench.root / "BBox", checkpoint=checkpoint)
+    agent, features, config = load_agent(config.agent_name, run, bench.root / "BBox", checkpoint=checkpoint)
     env = SoonEnv(bench.graphs, features, config.env)
     pool = [ep for s in bench.splits for ep in bench.episodes(s)]
     return probe_words(agent, env, bench.graphs, bench.episodes(split), pool, config.train.eval_batch_size, seed)
