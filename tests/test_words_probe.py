@@ -8,7 +8,7 @@ from test_training_fixtures import write_tiny_benchmark
 
 from soonav.evaluation.metrics import soon_score
 from soonav.evaluation.trajectory import Trajectory
-from soonav.experiments.words_probe import probe_words, succeeds, swap_descriptions, target_viewpoints
+from soonav.experiments.words_probe import probe_words, succeeds, swap_descriptions
 from soonav.training.data import load_benchmark
 
 
@@ -27,7 +27,7 @@ def test_donors_come_from_the_same_house_and_another_object(bench) -> None:
     assert triples
     for original, swapped, donor in triples:
         assert donor.scan == original.scan
-        assert set(target_viewpoints(donor)).isdisjoint(target_viewpoints(original))
+        assert donor.target_viewpoints.isdisjoint(original.target_viewpoints)
         assert swapped.instruction == donor.instruction and swapped.parts == donor.parts
         assert (swapped.path, swapped.targets, swapped.episode_id) == (
             original.path,
@@ -48,7 +48,7 @@ def test_success_rule_is_the_official_one(bench) -> None:
             path.append(str(rng.choice(graph.neighbors(path[-1]))))
         for trial in (path, list(ep.path)):
             official = soon_score(graph, items[ep.item_id], Trajectory(ep.item_id, tuple(trial)))
-            assert succeeds(graph, trial, target_viewpoints(ep)) == bool(official.success)
+            assert succeeds(graph, trial, ep) == bool(official.success)
             checked += 1
     assert checked > 10
 
@@ -73,7 +73,7 @@ class _WalksTo:
             goal_ep = self.by_text[ep.scan, ep.instruction] if self.read_words else self.by_id[ep.episode_id]
             graph = self.bench.graphs.get(ep.scan)
             start = graph.idx(ep.start)
-            ids = [graph.idx(v) for v in target_viewpoints(goal_ep)]
+            ids = [graph.idx(v) for v in goal_ep.target_viewpoints]
             goal = ids[int(np.argmin(graph.dist[start, ids]))]
             path = tuple(graph.viewpoints[k] for k in graph.path_indices(start, goal))
             out.append(Trajectory(ep.item_id, path))

@@ -19,16 +19,12 @@ import numpy as np
 
 from soonav.agents.base import Agent
 from soonav.datasets.episode import Episode
+from soonav.datasets.sampling import reference_path
 from soonav.env import SoonEnv
 from soonav.evaluation.metrics import SUCCESS_DISTANCE
 from soonav.evaluation.trajectory import Trajectory
 from soonav.scenes.graph import NavGraph
 from soonav.scenes.mp3d import GraphStore
-
-
-def target_viewpoints(episode: Episode) -> tuple[str, ...]:
-    """The viewpoints an episode's object is annotated from, in the file's order."""
-    return tuple(dict.fromkeys(t.viewpoint for t in episode.targets))
 
 
 def swap_descriptions(
@@ -45,8 +41,8 @@ def swap_descriptions(
         by_scan.setdefault(ep.scan, []).append(ep)
     out = []
     for ep in episodes:
-        mine = set(target_viewpoints(ep))
-        donors = [d for d in by_scan.get(ep.scan, []) if d.targets and mine.isdisjoint(target_viewpoints(d))]
+        mine = ep.target_viewpoints
+        donors = [d for d in by_scan.get(ep.scan, []) if d.targets and mine.isdisjoint(d.target_viewpoints)]
         if not donors or not ep.targets:
             continue
         donor = donors[int(rng.integers(len(donors)))]
@@ -54,18 +50,16 @@ def swap_descriptions(
     return out
 
 
-def succeeds(graph: NavGraph, path: Sequence[str], targets: Sequence[str]) -> bool:
-    """The official success of ``path`` for an object seen from ``targets`` (see the module doc).
+def succeeds(graph: NavGraph, path: Sequence[str], episode: Episode) -> bool:
+    """The official success of ``path`` for the object of ``episode`` (see the module doc).
 
-    The goal is the target nearest the start, ties to the first in ``targets``, as the FAO
-    reference path (``datasets.sampling.reference_path``) chooses it.
+    The goal is the end of the FAO reference path from the path's start
+    (``datasets.sampling.reference_path``: the nearest target, ties to the first in the file).
     """
-    if path[-1] in targets:
+    if path[-1] in episode.target_viewpoints:
         return True
-    ids = [graph.idx(v) for v in targets]
-    start, final = graph.idx(path[0]), graph.idx(path[-1])
-    goal = ids[int(np.argmin(graph.dist[start, ids]))]
-    return bool(graph.dist[final, goal] < SUCCESS_DISTANCE)
+    goal = reference_path(graph, graph.idx(path[0]), [graph.idx(t.viewpoint) for t in episode.targets])[-1]
+    return bool(graph.dist[graph.idx(path[-1]), graph.idx(goal)] < SUCCESS_DISTANCE)
 
 
 def probe_words(
@@ -92,9 +86,7 @@ def probe_words(
     swapped = run_agent(agent, env, [s for _, s, _ in triples], batch_size)
 
     def rate(trajs: Sequence[Trajectory], which: Sequence[Episode]) -> float:
-        hits = [
-            succeeds(graphs.get(ep.scan), t.path, target_viewpoints(ep)) for t, ep in zip(trajs, which, strict=True)
-        ]
+        hits = [succeeds(graphs.get(ep.scan), t.path, ep) for t, ep in zip(trajs, which, strict=True)]
         return 100.0 * float(np.mean(hits)) if hits else 0.0
 
     return {

@@ -63,7 +63,7 @@ def benchmark_stats(root: str | os.PathLike) -> dict:
                 hops.append(len(path) - 1)
                 starts_18.append(graph.dist[graph.idx(path[0]), target_idx].min() >= 18.0)
             n_targets += 1
-            target_vps.append(len(set(it.target_viewpoints)))
+            target_vps.append(len(it.target_viewpoints))
             ambiguous += names[it.scan][it.targets[0].obj_name] > 1
     out["words"] = {p: float(np.mean(w)) for p, w in words.items()}
     out["trajectory_m"] = float(np.mean(lengths))
