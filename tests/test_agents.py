@@ -7,10 +7,11 @@ import pytest
 import torch
 from test_training_fixtures import write_tiny_benchmark
 
-from soonav.agents import AGENTS, make_agent
+from soonav.agents import AGENTS, channel_words, make_agent
 from soonav.agents.base import map_targets
+from soonav.agents.encoders import word_grounding
 from soonav.agents.text import Vocab, build_vocab
-from soonav.config import AgentConfig, FeatureConfig
+from soonav.config import AgentConfig, ConfigError, FeatureConfig, RunConfig, from_dict, to_dict
 from soonav.datasets.episode import Episode, Target
 from soonav.env import EnvConfig, SoonEnv
 from soonav.env.teachers import exploration_teacher
@@ -33,7 +34,8 @@ def setup(tmp_path_factory):
 def _agent(name, setup, **cfg):
     _, features, env, _, vocab = setup
     torch.manual_seed(0)
-    return make_agent(name, AgentConfig(hidden=32, dropout=0.0, **cfg), vocab, features.dim, env.config.angle_dim)
+    config = AgentConfig(hidden=32, dropout=0.0, **cfg)
+    return make_agent(name, config, vocab, features.dim, env.config.angle_dim, channel_words(features))
 
 
 def _loss(agent, env, batch, seed=1):
@@ -54,8 +56,10 @@ def test_one_step_lowers_the_loss_on_a_fixed_batch(name, setup) -> None:
     grads = [p.grad for p in agent.parameters() if p.grad is not None]
     assert grads and any(g.abs().sum() > 0 for g in grads)
     opt.step()
-    after, _ = _loss(agent, env, batch)
-    assert after.item() < before.item()
+    after, after_logs = _loss(agent, env, batch)
+    # the supervised terms fall; the A2C term is a policy-gradient surrogate, not an objective that must fall
+    supervised = [lg["loss"] - lg.get("loss_rl", 0.0) for lg in (logs, after_logs)]
+    assert supervised[1] < supervised[0]
 
 
 @pytest.mark.parametrize("name", list(AGENTS))
@@ -91,10 +95,81 @@ def test_modality_switches_zero_the_inputs(setup) -> None:
     _, _, env, episodes, _ = setup
     agent = _agent("gbe", setup, use_language=False, use_vision=False)
     agent.reset(episodes[:2])
-    assert agent.ctx.abs().sum() == 0 and agent.summary.abs().sum() == 0
+    assert agent.ctx.abs().sum() == 0 and agent.summary.abs().sum() == 0 and agent.relevance.abs().sum() == 0
     pano, cands = agent.visual(env.reset(episodes[:2]))
-    assert pano.abs().sum() == 0 and cands[..., : agent.feature_dim].abs().sum() == 0
-    assert cands[..., agent.feature_dim :].abs().sum() > 0  # directions are kept
+    assert pano.abs().sum() == 0 and cands[..., : agent.view_dim].abs().sum() == 0
+    assert cands[..., agent.view_dim :].abs().sum() > 0  # directions are kept
+    # each switch alone: without language the views carry no grounding; without vision nothing of the views
+    for switch, zero in (({"use_language": False}, "grounding"), ({"use_vision": False}, "views")):
+        agent = _agent("gbe", setup, **switch)
+        agent.reset(episodes[:2])
+        pano, _ = agent.visual(env.reset(episodes[:2]))
+        part = pano[..., agent.feature_dim :] if zero == "grounding" else pano
+        assert part.abs().sum() == 0
+    agent = _agent("gbe", setup)
+    agent.reset(episodes[:2])
+    pano, cands = agent.visual(env.reset(episodes[:2]))
+    assert agent.view_dim > agent.feature_dim and pano.shape[2] == agent.view_dim
+    assert cands.shape[2] == agent.view_dim + env.config.angle_dim
+
+
+def _grounding(words: list[str], channels: list[tuple[str, str]]):
+    vocab = Vocab(words)
+    torch.manual_seed(0)
+    embedding = torch.nn.Embedding(len(vocab), 50, padding_idx=0)
+    return vocab, embedding, word_grounding(channels, vocab)
+
+
+def test_word_grounding_matches_the_described_words_with_the_view_channels() -> None:
+    channels = [
+        ("category", ""),
+        ("category", "lamp"),
+        ("category", "sofa"),
+        ("category", "dining chair"),
+        ("category", "piano"),
+        ("color", ""),
+        ("color", "black"),
+        ("color", "white"),
+    ]
+    vocab, embedding, grounding = _grounding(
+        ["the", "black", "lamp", "is", "near", "a", "chair", "sofa", "white", "dining"], channels
+    )
+    assert grounding.dim == 2
+    tokens = torch.from_numpy(vocab.batch(["the black lamp is near a chair", "a white sofa"], 20))
+    rel = grounding.relevance(embedding, tokens).detach()
+    first = dict(zip([w for _, w in channels], rel[0].tolist()))
+    assert first["lamp"] > 0.9 and first["black"] > 0.9  # said: matched
+    assert first["sofa"] < 0.1 and first["white"] < 0.1  # in the vocabulary, not said here
+    assert first["piano"] == 0.0 and first[""] == 0.0  # no known word: never relevant
+    assert 0.1 < first["dining chair"] < first["lamp"]  # half of a two-word name
+    second = dict(zip([w for _, w in channels], rel[1].tolist()))
+    assert second["sofa"] > 0.9 and second["white"] > 0.9 and second["lamp"] < 0.1
+    # a view with the described black lamp is grounded; one with a white sofa is not (for the first text)
+    views = torch.zeros(2, 2, len(channels))
+    views[:, 0, 1] = views[:, 0, 6] = 0.05  # view 0: a black lamp covering 5% of the image
+    views[:, 1, 2] = views[:, 1, 7] = 0.05  # view 1: a white sofa
+    g = grounding(views, rel).detach()
+    assert g.shape == (2, 2, 2)
+    assert (g[0, 0] > 0.5).all() and (g[0, 1] < 0.1).all()
+    assert (g[1, 1] > 0.5).all() and (g[1, 0] < 0.1).all()
+    # the match is learnt further: gradients reach the word embedding
+    grounding(views, grounding.relevance(embedding, tokens)).sum().backward()
+    assert embedding.weight.grad is not None and embedding.weight.grad.abs().sum() > 0
+
+
+def test_channel_names_must_cover_every_feature_channel(setup) -> None:
+    _, features, env, _, vocab = setup
+    with pytest.raises(ConfigError, match="channel names"):
+        make_agent("gbe", AgentConfig(hidden=8), vocab, features.dim, env.config.angle_dim, [("category", "x")])
+    agent = make_agent("gbe", AgentConfig(hidden=8, object_words=False), vocab, features.dim, 128, [("c", "x")])
+    assert agent.grounding is None and agent.view_dim == features.dim
+
+
+def test_saved_configs_from_before_object_words_load_without_it() -> None:
+    saved = to_dict(RunConfig())
+    del saved["agent"]["object_words"]
+    assert from_dict(RunConfig, saved).agent.object_words is False  # the model those runs trained
+    assert RunConfig().agent.object_words is True
 
 
 def test_ge_teacher_targets_in_gbe_action_space() -> None:

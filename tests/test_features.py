@@ -173,6 +173,12 @@ def test_object_features_with_attributes_by_hand(tmp_path):
     path = tmp_path / "vocab.json"
     vocab.write(path)
     assert ObjectVocabularies.read(path) == vocab
+    # what each channel stands for, in channel order (the unknown slots stand for no word)
+    words = feats.channel_words()
+    assert len(words) == feats.dim
+    assert words[:3] == [("category", ""), ("category", "chair"), ("category", "table")]
+    assert words[color0 + brown] == ("color", "brown") and words[material0 + wooden] == ("material", "wooden")
+    assert words[color0] == ("color", "") and words[material0] == ("material", "")
 
 
 def _split(real_data, name):

@@ -35,6 +35,7 @@ class AgentConfig:
     use_vision: bool = True
     use_language: bool = True
     gcn_layers: int = 2
+    object_words: bool = True  # views also carry their match with the words (agents.encoders.WordGrounding)
     stop_scoring: str = "current_node"  # GBE's STOP: scored as the current node, or "constant" (a learned vector)
     ge_teacher: str = "nearest_frontier"  # GE labels: the paper's (nearest_frontier) or shortest_route (route cost)
     feedback: str = "mixed"  # follower IL rollouts: teacher (forcing), sample, or mixed (both each iteration)
@@ -113,7 +114,7 @@ def _listify(value: Any) -> Any:
 #: Keys earlier versions wrote that no longer mean anything (ignored when a saved config is read).
 RETIRED_KEYS = {"EnvConfig": {"pano"}}
 #: Values a saved config without the key was run with (before the key existed).
-LEGACY_VALUES = {"EnvConfig": {"reward": "distance"}}
+LEGACY_VALUES = {"EnvConfig": {"reward": "distance"}, "AgentConfig": {"object_words": False}}
 
 
 def from_dict(cls: type, data: dict) -> Any:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from soonav.agents.base import Agent
+from collections.abc import Sequence
+
+from soonav.agents.base import Agent, LearnedAgent
 from soonav.agents.gbe import GBE, GBENoGE
 from soonav.agents.random_agent import RandomAgent
 from soonav.agents.seq2seq import RCM, AuxRN, Follower
@@ -19,13 +21,29 @@ AGENTS: dict[str, type[Agent]] = {
 }
 
 
-def make_agent(name: str, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int = 128) -> Agent:
-    """Build an agent by registry name (``angle_dim``: the environment's direction channels)."""
+def make_agent(
+    name: str,
+    config: AgentConfig,
+    vocab: Vocab,
+    feature_dim: int,
+    angle_dim: int = 128,
+    channels: Sequence[tuple[str, str]] | None = None,
+) -> Agent:
+    """Build an agent by registry name (``angle_dim``: the environment's direction channels;
+    ``channels``: what each feature channel stands for, when the features say, see :func:`channel_words`)."""
     try:
         cls = AGENTS[name]
     except KeyError:
         raise ConfigError(f"unknown agent '{name}' (choose from {', '.join(AGENTS)})") from None
+    if issubclass(cls, LearnedAgent):
+        return cls(config, vocab, feature_dim, angle_dim, channels)
     return cls(config, vocab, feature_dim, angle_dim)
 
 
-__all__ = ["AGENTS", "Agent", "make_agent"]
+def channel_words(features: object) -> list[tuple[str, str]] | None:
+    """``(block, words)`` per channel of a feature provider that names its channels (object features), else None."""
+    names = getattr(features, "channel_words", None)
+    return names() if callable(names) else None
+
+
+__all__ = ["AGENTS", "Agent", "channel_words", "make_agent"]

@@ -7,15 +7,16 @@ records what the losses need.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 from torch import nn
 
-from soonav.agents.encoders import LanguageEncoder, LocalisationHead, ViewEncoder
+from soonav.agents.encoders import LanguageEncoder, LocalisationHead, ViewEncoder, word_grounding
 from soonav.agents.text import Vocab, glove_matrix, instruction_text
-from soonav.config import AgentConfig
+from soonav.config import AgentConfig, ConfigError
 from soonav.datasets.episode import Episode
 from soonav.env import STOP, Observation, SoonEnv
 from soonav.env.teachers import exploration_teacher, reference_next_hop, shortest_route_teacher
@@ -219,33 +220,65 @@ def choose(logits: torch.Tensor, mode: str, target: np.ndarray | None) -> np.nda
 
 
 class LearnedAgent(Agent):
-    """Agents with an instruction encoder, a panorama encoder and a localisation head."""
+    """Agents with an instruction encoder, a panorama encoder and a localisation head.
 
-    def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
+    With ``channels`` (what each feature channel stands for, e.g.
+    ``ObjectSemanticFeatures.channel_words()``) and ``agent.object_words``, every view and
+    candidate also carries its :class:`WordGrounding` features (``view_dim = feature_dim + G``).
+    """
+
+    def __init__(
+        self,
+        config: AgentConfig,
+        vocab: Vocab,
+        feature_dim: int,
+        angle_dim: int,
+        channels: Sequence[tuple[str, str]] | None = None,
+    ):
         super().__init__(config, vocab, feature_dim, angle_dim)
         h = config.hidden
         glove = glove_matrix(vocab, config.embed) if config.glove else None
         self.language = LanguageEncoder(len(vocab), config.embed, h, config.dropout, glove)
-        self.views = ViewEncoder(feature_dim, h, config.dropout)
+        self.grounding = None
+        if config.object_words and channels:
+            if len(channels) != feature_dim:
+                raise ConfigError(f"{len(channels)} channel names for {feature_dim} feature channels")
+            self.grounding = word_grounding(channels, vocab)
+        self.view_dim = feature_dim + (self.grounding.dim if self.grounding is not None else 0)
+        self.views = ViewEncoder(self.view_dim, h, config.dropout)
         self.loc = LocalisationHead(h)
-        self.ctx = self.ctx_mask = self.summary = None
+        self.ctx = self.ctx_mask = self.summary = self.relevance = None
+        self.build(h)
+
+    def build(self, h: int) -> None:
+        """The agent's own layers (hidden size ``h``), made after the shared encoders."""
 
     def reset(self, episodes: list[Episode]) -> None:
         super().reset(episodes)
         texts = [instruction_text(ep, self.config.granularity) for ep in episodes]
         tokens = torch.from_numpy(self.vocab.batch(texts, self.config.max_words)).to(self.device)
         ctx, mask, summary = self.language(tokens)
+        relevance = None
+        if self.grounding is not None:
+            relevance = self.grounding.relevance(self.language.embedding, tokens)
         if not self.config.use_language:
             ctx, summary = ctx * 0.0, summary * 0.0
-        self.ctx, self.ctx_mask, self.summary = ctx, mask, summary
+            relevance = relevance * 0.0 if relevance is not None else None
+        self.ctx, self.ctx_mask, self.summary, self.relevance = ctx, mask, summary, relevance
 
     def visual(self, obs: Observation) -> tuple[torch.Tensor, torch.Tensor]:
-        """The panorama ``[B, 36, D]`` and candidate features ``[B, K, D + A]`` as tensors (vision ablation applied)."""
+        """The panorama ``[B, 36, V]`` and candidate features ``[B, K, V + A]`` as tensors (vision ablation
+        applied; ``V = view_dim``: the features, then their grounding in the words when on)."""
+        d = self.feature_dim
         pano = torch.from_numpy(obs.pano).to(self.device)
         cands = torch.from_numpy(obs.cand_feature).to(self.device)
         if not self.config.use_vision:
             pano = pano * 0.0
-            cands = torch.cat([cands[..., : self.feature_dim] * 0.0, cands[..., self.feature_dim :]], dim=2)
+            cands = torch.cat([cands[..., :d] * 0.0, cands[..., d:]], dim=2)
+        if self.grounding is not None:
+            pano = torch.cat([pano, self.grounding(pano, self.relevance)], dim=2)
+            grounded = self.grounding(cands[..., :d], self.relevance)
+            cands = torch.cat([cands[..., :d], grounded, cands[..., d:]], dim=2)
         return pano, cands
 
     def losses(

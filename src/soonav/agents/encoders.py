@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 
+from soonav.agents.text import Vocab, tokenize
 from soonav.scenes import geometry
 
 #: Half-width of the localisation offset around the chosen view's centre (radians).
@@ -80,6 +83,74 @@ class ViewEncoder(nn.Module):
     def forward(self, projected: torch.Tensor, query: torch.Tensor) -> torch.Tensor:
         """The query-attended panorama ``[B, H]``."""
         return self.attn(query, projected)[0]
+
+
+class WordGrounding(nn.Module):
+    """How much of what the words describe a view shows (``agent.object_words``).
+
+    Feature channels that stand for words (an object category, an attribute value) are read
+    with the language encoder's own word embedding: a channel's relevance to an instruction is
+    ``sigmoid(scale * (r - shift))``, ``r`` the mean over the channel's tokens of their best
+    cosine with any instruction word (``dining chair`` vs "... the chair": 0.5 + half the
+    ``dining`` match). A view's grounded features are, per block of channels (categories, each
+    attribute key), the sum of its channel values times their relevance: "the described lamp,
+    desk and chair are this much in view", "something glass is in view". The same word in the
+    text and in view starts out matched, instead of each category's link to its word being
+    learnt from the few episodes that mention it.
+    """
+
+    #: Gain before the log compression of the grounded features.
+    GAIN = 20.0
+
+    def __init__(self, channel_tokens: np.ndarray, channel_block: np.ndarray, blocks: int):
+        super().__init__()
+        channel_tokens = np.asarray(channel_tokens, dtype=np.int64)  # [D, T] word ids, <= 2: none
+        words = np.unique(channel_tokens[channel_tokens > 2])
+        slots = np.where(channel_tokens > 2, np.searchsorted(words, channel_tokens), len(words))
+        self.register_buffer("words", torch.from_numpy(words))  # [U] the distinct words channels stand for
+        self.register_buffer("slots", torch.from_numpy(slots))  # [D, T] into words (U: no word)
+        onehot = np.zeros((len(channel_block), blocks), dtype=np.float32)
+        named = (channel_block >= 0) & (channel_tokens > 2).any(1)
+        onehot[np.flatnonzero(named), channel_block[named]] = 1.0
+        self.register_buffer("blocks", torch.from_numpy(onehot))  # [D, G]
+        self.scale = nn.Parameter(torch.tensor(10.0))
+        self.shift = nn.Parameter(torch.tensor(0.75))
+
+    @property
+    def dim(self) -> int:
+        """Grounded channels added to each view (one per block)."""
+        return self.blocks.shape[1]
+
+    def relevance(self, embedding: nn.Embedding, text: torch.Tensor) -> torch.Tensor:
+        """``[B, D]`` relevance of each channel to each instruction (``text [B, L]`` word ids, 0 padding);
+        0 for channels standing for no known word."""
+        unit = nn.functional.normalize(embedding.weight, dim=1)
+        cos = torch.einsum("ble,ue->blu", unit[text], unit[self.words])  # [B, L, U]
+        real = (text > 2)[:, :, None]  # real words: not padding, unknown or end of sentence
+        best = cos.masked_fill(~real, -1.0).amax(1)  # [B, U]: each channel word's best match in the text
+        best = torch.cat([best, torch.zeros_like(best[:, :1])], dim=1)  # slot U: no word
+        named = (self.slots < len(self.words)).float()  # [D, T]
+        mean = best[:, self.slots].mul(named).sum(2) / named.sum(1).clamp(min=1.0)  # [B, D]
+        rel = torch.sigmoid(self.scale * (mean - self.shift))
+        return rel * self.blocks.sum(1)  # unnamed channels: 0
+
+    def forward(self, features: torch.Tensor, relevance: torch.Tensor) -> torch.Tensor:
+        """``[B, N, D]`` view features -> ``[B, N, G]`` grounded features, ``log(1 + GAIN x)``-compressed
+        (a described object covers a few percent of a view: this puts it near 1)."""
+        return torch.log1p(self.GAIN * torch.matmul(features * relevance[:, None, :], self.blocks))
+
+
+def word_grounding(channels: Sequence[tuple[str, str]], vocab: Vocab) -> WordGrounding:
+    """A :class:`WordGrounding` over feature channels given as ``(block, words)`` (see
+    ``ObjectSemanticFeatures.channel_words``), their words looked up in the instruction ``vocab``."""
+    names = list(dict.fromkeys(block for block, _ in channels))
+    token_lists = [[vocab.index.get(t, 1) for t in tokenize(words)] for _, words in channels]
+    width = max([1, *(len(t) for t in token_lists)])
+    tokens = np.zeros((len(channels), width), dtype=np.int64)
+    for i, t in enumerate(token_lists):
+        tokens[i, : len(t)] = t
+    block = np.array([names.index(b) if words else -1 for b, words in channels], dtype=np.int64)
+    return WordGrounding(tokens, block, len(names))
 
 
 class CandidateEncoder(nn.Module):

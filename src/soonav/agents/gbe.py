@@ -33,8 +33,6 @@ from torch import nn
 from soonav.agents.base import LearnedAgent, StepOutput
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
 from soonav.agents.graph_planner import GCN, GraphMemory, graph_output, normalised_adjacency
-from soonav.agents.text import Vocab
-from soonav.config import AgentConfig
 from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
 
@@ -68,12 +66,10 @@ class GBE(LearnedAgent):
     name = "gbe"
     defaults = {"il": 1.0, "rl": 1.0, "ge": 1.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
 
-    def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
-        super().__init__(config, vocab, feature_dim, angle_dim)
-        h = config.hidden
-        self.cands = CandidateEncoder(feature_dim + angle_dim, h, config.dropout)
+    def build(self, h: int) -> None:
+        self.cands = CandidateEncoder(self.view_dim + self.angle_dim, h, self.config.dropout)
         self.node_proj = nn.Linear(h, h)  # panorama encoding -> node feature space
-        self.gcn = GCN(h, config.gcn_layers)
+        self.gcn = GCN(h, self.config.gcn_layers)
         self.cell = nn.LSTMCell(2 * h, h)  # input: graph output and the current panorama encoding
         self.cross = CrossModalAttention(h)
         self.scorer = ActionScorer(h)

@@ -14,8 +14,6 @@ from torch.nn import functional as F
 
 from soonav.agents.base import LearnedAgent, Rollout, StepOutput
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
-from soonav.agents.text import Vocab
-from soonav.config import AgentConfig
 from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
 
@@ -26,10 +24,8 @@ class Follower(LearnedAgent):
     name = "speaker_follower"
     defaults = {"il": 1.0, "rl": 0.0, "ge": 0.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
 
-    def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
-        super().__init__(config, vocab, feature_dim, angle_dim)
-        h = config.hidden
-        self.cands = CandidateEncoder(feature_dim + angle_dim, h, config.dropout)
+    def build(self, h: int) -> None:
+        self.cands = CandidateEncoder(self.view_dim + self.angle_dim, h, self.config.dropout)
         self.cell = nn.LSTMCell(2 * h, h)
         self.cross = CrossModalAttention(h)
         self.scorer = ActionScorer(h)
@@ -91,9 +87,8 @@ class AuxRN(RCM):
     name = "auxrn"
     defaults = {"il": 1.0, "rl": 1.0, "ge": 0.0, "loc": 1.0, "aux": 1.0, "stop": 1.0}
 
-    def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
-        super().__init__(config, vocab, feature_dim, angle_dim)
-        h = config.hidden
+    def build(self, h: int) -> None:
+        super().build(h)
         self.progress_head = nn.Linear(h, 1)
         self.match = nn.Bilinear(h, h, 1)
 

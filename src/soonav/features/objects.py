@@ -199,6 +199,14 @@ class ObjectSemanticFeatures(CachedFeatures):
         """Build the vocabularies from ``train_scans`` and the provider over the whole store."""
         return cls(store, ObjectVocabularies.from_store(store, train_scans, mapping, min_count, max_size), cache)
 
+    def channel_words(self) -> list[tuple[str, str]]:
+        """Per channel, its block (``category`` or an attribute key) and the words it stands for
+        (``""`` for the unknown slots): what an agent matches against an instruction's words."""
+        out = [("category", "" if n == UNKNOWN else n) for n in self.vocab.categories.names]
+        for key, values in self.vocab.attributes.items():
+            out += [(key, "" if v == UNKNOWN else v) for v in values.names]
+        return out
+
     def channels(self, name: str, attributes: Mapping[str, object]) -> list[int]:
         """The channels an object with this name and attributes switches on."""
         out = [self.vocab.categories.index(name)]

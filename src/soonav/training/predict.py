@@ -7,7 +7,7 @@ from pathlib import Path
 
 import torch
 
-from soonav.agents import Agent, make_agent
+from soonav.agents import Agent, channel_words, make_agent
 from soonav.agents.text import Vocab
 from soonav.config import FeatureConfig, RunConfig
 from soonav.datasets.fao import fao_episodes, read_fao
@@ -57,7 +57,7 @@ def load_agent(
     if state is None:
         raise DataError("the run has no checkpoint", file=str(run / "checkpoints"))
     features = run_features(run, config.features, objects)
-    agent = make_agent(name, config.agent, vocab, features.dim, config.env.angle_dim)
+    agent = make_agent(name, config.agent, vocab, features.dim, config.env.angle_dim, channel_words(features))
     agent.load_state_dict(state["model"])
     return agent.to(torch.device(device)), features, config
 

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from soonav.agents import Agent, make_agent
+from soonav.agents import Agent, channel_words, make_agent
 from soonav.agents.text import Vocab, build_vocab
 from soonav.config import RunConfig, to_dict
 from soonav.datasets.episode import Episode, FaoItem
@@ -117,7 +117,12 @@ class Trainer:
         self.vocab = build_vocab(self.train_episodes)
         self.env = SoonEnv(self.bench.graphs, self.features, config.env)
         self.agent = make_agent(
-            config.agent_name, config.agent, self.vocab, self.features.dim, self.env.config.angle_dim
+            config.agent_name,
+            config.agent,
+            self.vocab,
+            self.features.dim,
+            self.env.config.angle_dim,
+            channel_words(self.features),
         )
         self.agent.to(self.dist.device)
         self.model = distributed.wrap(self.agent, self.dist)
