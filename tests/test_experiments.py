@@ -164,3 +164,13 @@ time.sleep(120)
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+def test_the_longest_runs_train_first_and_ties_keep_their_order() -> None:
+    from soonav.experiments.runner import training_order
+
+    agents = [v.agent for v in TABLE3.variants] * 2  # random, SF, RCM, AuxRN, GBE w/o GE, GBE; twice (seeds)
+    order = [agents[i] for i in training_order(agents)]
+    assert order[:4] == ["gbe_no_ge", "gbe", "gbe_no_ge", "gbe"]
+    assert order[4:6] == ["auxrn", "auxrn"] and order[-2:] == ["random", "random"]
+    assert training_order(["speaker_follower", "rcm"]) == [0, 1]

@@ -115,6 +115,16 @@ def run_config(
     return config
 
 
+#: Relative training time per iteration (2 cores, short budget, measured): the longest runs start first.
+TRAINING_COST = {"random": 0.0, "speaker_follower": 1.0, "rcm": 1.0, "auxrn": 1.2, "gbe_no_ge": 2.0, "gbe": 2.0}
+
+
+def training_order(agents: Sequence[str]) -> list[int]:
+    """Indices of runs by agent in the order to train them: longest first (so that ``--jobs`` workers
+    finish together, not one left training a graph agent at the end); ties keep their order."""
+    return sorted(range(len(agents)), key=lambda i: -TRAINING_COST.get(agents[i], 1.0))
+
+
 def _finished(run_dir: Path, config: RunConfig) -> dict | None:
     """The metrics of an identical finished run in ``run_dir`` (re-used instead of retraining)."""
     try:
@@ -190,6 +200,7 @@ def run_recipe(
             log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
         else:
             pending.append(k)
+    pending = [pending[i] for i in training_order([jobs_list[k][0].agent for k in pending])]
     started = time.perf_counter()
     if not parallel:
         from soonav.training.trainer import Trainer
