@@ -23,7 +23,7 @@ import time
 import numpy as np
 import torch
 
-from soonav.agents import AGENTS
+from soonav.agents import AGENTS, channel_words
 from soonav.agents.gbe import GBE, Plan, candidate_positions
 from soonav.agents.graph_planner import graph_output
 from soonav.config import RunConfig, apply_overrides
@@ -101,7 +101,13 @@ def measure(agent: str, iterations: int, batch: int, threads: int, warmup: int =
     trainer = Trainer(cfg)
     if reference:
         state = trainer.agent.state_dict()
-        trainer.agent = PerEpisodeGBE(cfg.agent, trainer.vocab, trainer.features.dim, trainer.env.config.angle_dim)
+        trainer.agent = PerEpisodeGBE(
+            cfg.agent,
+            trainer.vocab,
+            trainer.features.dim,
+            trainer.env.config.angle_dim,
+            channel_words(trainer.features),
+        )
         trainer.agent.load_state_dict(state)
         trainer.model = trainer.agent
         trainer.optimizer = torch.optim.RMSprop(trainer.agent.parameters(), lr=cfg.train.lr)
