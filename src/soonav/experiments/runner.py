@@ -115,8 +115,9 @@ def run_config(
     return config
 
 
-#: Relative training time per iteration (2 cores, short budget, measured): the longest runs start first.
-TRAINING_COST = {"random": 0.0, "speaker_follower": 1.0, "rcm": 1.0, "auxrn": 1.2, "gbe_no_ge": 2.0, "gbe": 2.0}
+#: Relative training time of a run (the demo on 2 cores: SF 2m44s, RCM 2m40s, AuxRN 2m55s, GBE w/o GE
+#: 4m30s, GBE 4m36s): the longest runs start first.
+TRAINING_COST = {"random": 0.0, "speaker_follower": 1.0, "rcm": 1.0, "auxrn": 1.1, "gbe_no_ge": 1.7, "gbe": 1.7}
 
 
 def training_order(agents: Sequence[str]) -> list[int]:
