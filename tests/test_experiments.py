@@ -131,6 +131,41 @@ def test_regenerated_houses_get_new_run_folders_not_the_old_runs(tmp_path) -> No
     assert out(bench) not in (v3, plain)
 
 
+def test_runs_finished_before_a_config_field_was_added_are_reused_only_when_identical(tmp_path) -> None:
+    from soonav.config import to_dict
+    from soonav.experiments.recipes import BUDGETS, Variant
+    from soonav.experiments.runner import _finished_before, run_config, run_digest
+    from soonav.io import write_json
+
+    bench, runs = tmp_path / "bench", tmp_path / "runs"
+    bench.mkdir()
+    write_json(bench / "benchmark.json", {"builder": "fao-synth", "builder_version": "6", "preset": "x", "seed": 0})
+    config = run_config(Variant("GBE", "gbe"), 0, bench, runs, BUDGETS["tiny"], ())
+
+    def old_run(edit=None, rename=None) -> Path:
+        saved = to_dict(config)
+        del saved["agent"]["explore_budget"]  # trained before the field existed
+        if edit:
+            edit(saved)
+        name = rename or f"gbe-{run_digest(saved, bench)}-seed0"
+        write_json(runs / name / "config.json", {**saved, "out": str(runs / name)})
+        write_json(runs / name / "metrics.json", {"final": {"splits": {}}})
+        (runs / name / "DONE").write_text("4\n")
+        return runs / name
+
+    first = old_run()
+    assert first.name != Path(config.out).name  # today's digest covers the added field
+    assert _finished_before(runs, config, 0)[0] == first
+    assert _finished_before(runs, config, 1) is None  # another seed
+    write_json(bench / "benchmark.json", {"builder": "fao-synth", "builder_version": "7", "preset": "x", "seed": 0})
+    assert _finished_before(runs, config, 0) is None  # trained on the houses of another generator version
+    write_json(bench / "benchmark.json", {"builder": "fao-synth", "builder_version": "6", "preset": "x", "seed": 0})
+    first.rename(tmp_path / "away")
+    old_run(edit=lambda c: c["agent"].update(hidden=64))  # another model
+    old_run(rename="gbe-00000000-seed0")  # a config that is not the one its name says
+    assert _finished_before(runs, config, 0) is None
+
+
 def test_workers_end_when_the_benchmark_process_is_killed(tmp_path) -> None:
     import os
     import signal

@@ -53,6 +53,8 @@ class AgentConfig:
     ge_teacher: str = "nearest_frontier"  # GE labels: the paper's (nearest_frontier) or shortest_route (route cost)
     feedback: str = "mixed"  # follower IL rollouts: teacher (forcing), sample, or mixed (both each iteration)
     random_stop: float = 0.05  # random agent: stop probability per step
+    explore_stop_area: float = 0.3  # explorer: STOP once the named category fills this share of a view (val-chosen)
+    explore_budget: int = 28  # explorer: decisions exploring, then back to its best sighting (env.max_steps - 2)
     il_weight: float | None = None
     rl_weight: float | None = None
     ge_weight: float | None = None
@@ -302,6 +304,9 @@ def validate(config: Any) -> None:
             raise ConfigError(f"agent.dropout must be in [0, 1), not {a.dropout}")
         if not (math.isfinite(a.random_stop) and 0.0 <= a.random_stop <= 1.0):
             raise ConfigError(f"agent.random_stop must be in [0, 1], not {a.random_stop}")
+        if not (math.isfinite(a.explore_stop_area) and 0.0 < a.explore_stop_area <= 1.0):
+            raise ConfigError(f"agent.explore_stop_area must be in (0, 1], not {a.explore_stop_area}")
+        _at_least("agent.explore_budget", a.explore_budget, 1)
         if not (math.isfinite(a.gamma) and 0.0 <= a.gamma <= 1.0):
             raise ConfigError(f"agent.gamma must be in [0, 1], not {a.gamma}")
         for key in ("il_weight", "rl_weight", "ge_weight", "loc_weight", "aux_weight", "stop_weight"):

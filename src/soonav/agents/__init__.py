@@ -1,10 +1,11 @@
-"""Agents: random, Speaker-Follower (and its speaker), RCM, AuxRN, GBE w/o GE, GBE and the paper's GBE."""
+"""Agents: random, the name-only explorer, Speaker-Follower (and its speaker), RCM, AuxRN, GBE w/o GE, GBE and the paper's GBE."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
 from soonav.agents.base import Agent, LearnedAgent
+from soonav.agents.explorer import Explorer
 from soonav.agents.gbe import GBE, GBENoGE
 from soonav.agents.gbe_paper import GBEPaper
 from soonav.agents.random_agent import RandomAgent
@@ -15,6 +16,7 @@ from soonav.config import AgentConfig, ConfigError
 
 AGENTS: dict[str, type[Agent]] = {
     "random": RandomAgent,
+    "explorer": Explorer,
     "speaker_follower": Follower,
     "rcm": RCM,
     "auxrn": AuxRN,
@@ -39,9 +41,16 @@ def make_agent(
         cls = AGENTS[name]
     except KeyError:
         raise ConfigError(f"unknown agent '{name}' (choose from {', '.join(AGENTS)})") from None
-    if issubclass(cls, LearnedAgent):
+    if issubclass(cls, LearnedAgent) or getattr(cls, "reads_channels", False):
         return cls(config, vocab, feature_dim, angle_dim, channels)
     return cls(config, vocab, feature_dim, angle_dim)
+
+
+def learns(name: str) -> bool:
+    """Whether the agent ``name`` has weights to train (the random agent and the explorer have none)."""
+    if name not in AGENTS:
+        raise ConfigError(f"unknown agent '{name}' (choose from {', '.join(AGENTS)})")
+    return issubclass(AGENTS[name], LearnedAgent)
 
 
 def channel_words(features: object) -> list[tuple[str, str]] | None:
@@ -50,4 +59,4 @@ def channel_words(features: object) -> list[tuple[str, str]] | None:
     return names() if callable(names) else None
 
 
-__all__ = ["AGENTS", "Agent", "channel_words", "make_agent"]
+__all__ = ["AGENTS", "Agent", "channel_words", "learns", "make_agent"]

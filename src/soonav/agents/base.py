@@ -142,6 +142,8 @@ class Agent(nn.Module):
     """
 
     name = "agent"
+    #: Whether the rollout records :meth:`locate` without a localisation head (``loc``): hand-written pointers.
+    points = False
     #: Loss weights of this agent when the config leaves them at None.
     defaults = {"il": 1.0, "rl": 0.0, "ge": 0.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
 
@@ -282,7 +284,8 @@ class Agent(nn.Module):
             else:
                 choice = choose(out.logits, mode, target)
                 self.chose(out, choice)
-                direction = self.locate(out) if hasattr(self, "loc") and trace is None else None  # not a training input
+                points = hasattr(self, "loc") or self.points
+                direction = self.locate(out) if points and trace is None else None  # not a training input
             nodes = np.where(active, action_nodes[rows, choice], STOP)
             if mode != "greedy" and hasattr(self, "loc"):
                 stopping = active & (nodes == STOP)

@@ -77,6 +77,7 @@ TABLE3 = Recipe(
     title="Table 3: baselines and GBE (OSR / SR / SPL / SFPL, %)",
     variants=(
         Variant("Random", "random", paper=T3["random"]),
+        Variant("Explorer (name only, hand-written floor)", "explorer"),
         Variant("Speaker-Follower", "speaker_follower", paper=T3["speaker_follower"]),
         Variant("RCM", "rcm", paper=T3["rcm"]),
         Variant("AuxRN", "auxrn", paper=T3["auxrn"]),
@@ -91,6 +92,7 @@ TABLE3 = Recipe(
         ("GBE", "RCM"),
         ("GBE", "AuxRN"),
         ("GBE", "GBE w/o GE"),
+        ("GBE", "Explorer (name only, hand-written floor)"),
     ),
 )
 

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from soonav.config import RunConfig, apply_overrides, to_dict
+from soonav.agents import learns
+from soonav.config import RunConfig, apply_overrides, from_dict, to_dict
 from soonav.data import Benchmark, resolve_benchmark
 from soonav.errors import SoonavError
 from soonav.experiments.recipes import Budget, Recipe, Variant
@@ -96,21 +97,39 @@ def run_config(
         *variant.overrides,
         *overrides,
     ]
-    if variant.agent == "random":
+    if not learns(variant.agent):  # hand-written agents: no training, the final evaluation only
         items.append("train.iterations=0")
     apply_overrides(config, items)
-    identity = to_dict(config)
-    data = data_identity(bench_dir)
-    if data is not None:  # generated data: its version too (runs on real data keep their names)
-        identity = {"config": identity, "data": data}
-    digest = hashlib.sha1(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:8]
-    config.out = str(runs / f"{variant.agent}-{digest}-seed{seed}")
+    config.out = str(runs / f"{variant.agent}-{run_digest(to_dict(config), bench_dir)}-seed{seed}")
     return config
+
+
+def run_digest(config: dict, bench_dir: Path) -> str:
+    """The 8 hex digits naming a run: its config (``out`` and the progress display aside) and, on
+    generated data, the data's identity (runs on real data keep their names)."""
+    blank = to_dict(RunConfig())
+    identity: dict = {
+        **config,
+        "out": blank["out"],
+        "train": {**config["train"], "progress": blank["train"]["progress"]},
+    }
+    data = data_identity(bench_dir)
+    if data is not None:
+        identity = {"config": identity, "data": data}
+    return hashlib.sha1(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:8]
 
 
 #: Relative training time of a run (400 iterations x 16 on 2 idle cores: SF 3m19s, AuxRN 3m49s, RCM with its
 #: critic 4m06s, GBE w/o GE 5m01s, GBE 5m06s): the longest runs start first.
-TRAINING_COST = {"random": 0.0, "speaker_follower": 1.0, "auxrn": 1.15, "rcm": 1.24, "gbe_no_ge": 1.52, "gbe": 1.52}
+TRAINING_COST = {
+    "random": 0.0,
+    "explorer": 0.1,
+    "speaker_follower": 1.0,
+    "auxrn": 1.15,
+    "rcm": 1.24,
+    "gbe_no_ge": 1.52,
+    "gbe": 1.52,
+}
 
 
 def training_order(agents: Sequence[str]) -> list[int]:
@@ -129,6 +148,30 @@ def _finished(run_dir: Path, config: RunConfig) -> dict | None:
                 return read_json(run_dir / "metrics.json")
     except Exception:  # an unreadable earlier run is simply trained again
         return None
+    return None
+
+
+def _finished_before(runs: Path, config: RunConfig, seed: int) -> tuple[Path, dict] | None:
+    """A finished run under ``runs`` trained before config fields were added, identical to ``config`` once its
+    saved config is read with today's fields (an added field keeps the old behaviour at its default).
+
+    Its name's digest must be that of its own saved config on this data: a run on houses of another
+    generator version, or one whose config.json was edited, never matches.
+    """
+    wanted = to_dict(config)
+    for run_dir in sorted(runs.glob(f"{config.agent_name}-*-seed{seed}")):
+        try:
+            if run_dir == Path(config.out) or not (run_dir / "DONE").exists():
+                continue
+            saved = read_json(run_dir / "config.json")
+            if run_dir.name != f"{config.agent_name}-{run_digest(saved, Path(config.data))}-seed{seed}":
+                continue
+            upgraded = to_dict(from_dict(RunConfig, saved))
+            upgraded["out"], upgraded["train"]["progress"] = wanted["out"], wanted["train"]["progress"]
+            if upgraded == wanted:
+                return run_dir, read_json(run_dir / "metrics.json")
+        except Exception:  # an unreadable earlier run is simply not re-used
+            continue
     return None
 
 
@@ -196,6 +239,8 @@ def run_recipe(
     pending = []
     for k, ((variant, seed), config) in enumerate(zip(jobs_list, configs, strict=True)):
         done = _finished(Path(config.out), config)
+        if done is None and (earlier := _finished_before(runs, config, seed)) is not None:
+            config.out, done = str(earlier[0]), earlier[1]
         if done is not None:
             results[k] = RunResult(
                 variant, seed, Path(config.out), done["final"]["splits"], done.get("history", []), 0.0, True
