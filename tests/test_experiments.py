@@ -68,7 +68,7 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
 
 
 def test_recipes_cover_the_papers_tables():
-    assert set(RECIPES) == {"table3", "modalities", "granularity", "r2r", "gbe-ablation"}
+    assert set(RECIPES) == {"table3", "modalities", "granularity", "r2r", "gbe-ablation", "graph-transformer-ablation"}
     assert [v.overrides for v in get_recipe("granularity").variants][0] == ("agent.granularity=name",)
     assert len({v.overrides for v in get_recipe("modalities").variants}) == 4
     with pytest.raises(Exception, match="unknown recipe"):

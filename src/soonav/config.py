@@ -76,6 +76,11 @@ class AgentConfig:
     sil_samples: int = 2  # RCM SIL: sampled rollouts compared per episode
     sil_weight: float = 1.0
     additions: tuple[str, ...] = ()  # gbe_paper: our additions to turn on (GBE_ADDITIONS)
+    # issue 18: the graph transformer (beyond the paper)
+    global_branch: bool = True  # graph_transformer: the transformer over the explored map (off: local branch only)
+    pretrained_language: bool = True  # graph_transformer: frozen MiniLM words and names (off: learned embeddings)
+    heads: int = 4  # graph_transformer: attention heads (agent.hidden must be a multiple)
+    graph_layers: int = 2  # graph_transformer: layers of the global branch
 
 
 @dataclass
@@ -300,6 +305,8 @@ def validate(config: Any) -> None:
         _at_least("agent.embed", a.embed, 1)
         _at_least("agent.max_words", a.max_words, 1)
         _at_least("agent.gcn_layers", a.gcn_layers, 0)
+        _at_least("agent.heads", a.heads, 1)
+        _at_least("agent.graph_layers", a.graph_layers, 1)
         if not (math.isfinite(a.dropout) and 0.0 <= a.dropout < 1.0):
             raise ConfigError(f"agent.dropout must be in [0, 1), not {a.dropout}")
         if not (math.isfinite(a.random_stop) and 0.0 <= a.random_stop <= 1.0):

@@ -1,4 +1,4 @@
-"""Agents: random, the name-only explorer, Speaker-Follower (and its speaker), RCM, AuxRN, GBE w/o GE, GBE and the paper's GBE."""
+"""Agents: random, the name-only explorer, Speaker-Follower (and its speaker), RCM, AuxRN, GBE w/o GE, GBE, the paper's GBE and the graph transformer."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from soonav.agents.base import Agent, LearnedAgent
 from soonav.agents.explorer import Explorer
 from soonav.agents.gbe import GBE, GBENoGE
 from soonav.agents.gbe_paper import GBEPaper
+from soonav.agents.graph_transformer import GraphTransformer
 from soonav.agents.random_agent import RandomAgent
 from soonav.agents.seq2seq import RCM, AuxRN, Follower
 from soonav.agents.speaker import Speaker
@@ -23,6 +24,7 @@ AGENTS: dict[str, type[Agent]] = {
     "gbe_no_ge": GBENoGE,
     "gbe": GBE,
     "gbe_paper": GBEPaper,
+    "graph_transformer": GraphTransformer,
     "speaker": Speaker,
 }
 

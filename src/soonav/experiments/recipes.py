@@ -83,6 +83,7 @@ TABLE3 = Recipe(
         Variant("AuxRN", "auxrn", paper=T3["auxrn"]),
         Variant("GBE w/o GE", "gbe_no_ge", paper=T3["gbe_no_ge"]),
         Variant("GBE", "gbe", paper=T3["gbe"]),
+        Variant("Graph transformer (beyond the paper)", "graph_transformer"),
     ),
     splits=("val_seen_instrs", "val_seen_house", "val_unseen_house", "test"),
     metrics=("OSR", "SR", "SPL", "SFPL"),
@@ -93,6 +94,7 @@ TABLE3 = Recipe(
         ("GBE", "AuxRN"),
         ("GBE", "GBE w/o GE"),
         ("GBE", "Explorer (name only, hand-written floor)"),
+        ("Graph transformer (beyond the paper)", "GBE"),
     ),
 )
 
@@ -164,7 +166,20 @@ GBE_ABLATION = Recipe(
     ),
 )
 
-RECIPES = {r.name: r for r in (TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION)}
+GRAPH_TRANSFORMER_ABLATION = Recipe(
+    name="graph-transformer-ablation",
+    title="Graph transformer (beyond the paper): without its global branch, without the pretrained language (SR / SPL / SFPL, %)",
+    variants=(
+        Variant("Graph transformer", "graph_transformer"),
+        Variant("w/o global branch", "graph_transformer", ("agent.global_branch=false",)),
+        Variant("w/o pretrained language", "graph_transformer", ("agent.pretrained_language=false",)),
+    ),
+    splits=("val_unseen_house", "test"),
+    metrics=("SR", "SPL", "SFPL"),
+    findings=(("Graph transformer", "w/o global branch"), ("Graph transformer", "w/o pretrained language")),
+)
+
+RECIPES = {r.name: r for r in (TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION, GRAPH_TRANSFORMER_ABLATION)}
 
 
 def get_recipe(name: str) -> Recipe:

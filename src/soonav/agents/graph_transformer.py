@@ -1,0 +1,365 @@
+"""Graph transformer (beyond the paper): DUET-style dual-scale planning (Chen et al., CVPR 2022).
+
+* Language: frozen MiniLM token embeddings (cached per instruction) through a small trainable
+  adapter (``agent.pretrained_language``; off: the shared LSTM over learned embeddings). MiniLM
+  also embeds every feature channel's name (object categories, attributes, rooms): a view's
+  name features are its channels times their name embeddings, and a channel's relevance to
+  the instruction is its name's best cosine with any instruction word, so "couch" in the
+  text grounds a "sofa" in view.
+* Nodes: GBE's graph memory (a visited node: its attended panorama; an observed one: the mean
+  of its candidate encodings), plus visited and travel embeddings.
+* Global branch (``agent.global_branch``): transformer layers over the explored map and a STOP
+  token, self-attention biased by the travel distance (metres over explored edges) and the hop
+  count between nodes, cross-attending to the instruction; one score per node, STOP included.
+* Local branch: a transformer layer over the current panorama (36 views, the candidates, a
+  STOP and an "elsewhere" token) cross-attending to the instruction; a candidate's score is its
+  node's, other frontier nodes get the "elsewhere" score less a learned cost per metre.
+* Fusion: a learned per-step gate between the two branches' scores; the localisation head reads
+  the two STOP tokens' state and the views.
+
+Training: teacher-forced episodes (reference path) plus DAgger-style sampled rollouts labelled
+at the agent's own positions by the shortest route to the nearest target (``shortest_route``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from soonav.agents.base import LearnedAgent, StepOutput
+from soonav.agents.encoders import CandidateEncoder, WordGrounding
+from soonav.agents.gbe import candidate_positions
+from soonav.agents.graph_planner import GraphMemory
+from soonav.agents.language import DIM, PretrainedText
+from soonav.agents.text import Vocab, instruction_text
+from soonav.config import AgentConfig, ConfigError
+from soonav.datasets.episode import Episode
+from soonav.env import Observation, SoonEnv
+
+#: Hop counts embedded in the attention bias (farther and unreachable share the last buckets).
+HOPS = 8
+#: Travel metres beyond which the bias no longer grows.
+FAR = 30.0
+
+
+class ExploredPaths:
+    """Shortest travel metres and hop counts between the slots of the explored graphs, kept exact
+    as edges are added (one ``min`` update of the whole matrix per new edge)."""
+
+    def __init__(self, batch: int):
+        self.batch = batch
+        self.metres = np.zeros((batch, 0, 0))
+        self.hops = np.zeros((batch, 0, 0))
+
+    def _grow(self, n: int) -> None:
+        old = self.metres.shape[1]
+        if n <= old:
+            return
+        cap = max(n, 2 * old, 8)
+        for name in ("metres", "hops"):
+            grown = np.full((self.batch, cap, cap), np.inf)
+            grown[:, np.arange(cap), np.arange(cap)] = 0.0
+            grown[:, :old, :old] = getattr(self, name)
+            setattr(self, name, grown)
+
+    def add(self, memory: GraphMemory) -> None:
+        """Add the edges of the memory's last update (current node to each candidate)."""
+        self._grow(memory.nodes.shape[1])
+        if not memory.last:
+            return
+        _, _, ob, os_, _ = memory.last
+        us = memory.current[ob]
+        length = np.maximum(np.linalg.norm(memory.position[ob, us] - memory.position[ob, os_], axis=1), 1e-3)
+        n = memory.size
+        for b, u, v, w in zip(ob.tolist(), us.tolist(), os_.tolist(), length.tolist()):
+            for name, cost in (("metres", w), ("hops", 1.0)):
+                d = getattr(self, name)[b, :n, :n]
+                if d[u, v] <= cost:
+                    continue
+                via = np.minimum(d[:, u, None] + cost + d[None, v, :], d[:, v, None] + cost + d[None, u, :])
+                np.minimum(d, via, out=d)
+
+    def read(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Metres and hops ``[B, n, n]`` between the first ``n`` slots (inf: not connected yet)."""
+        return self.metres[:, :n, :n], self.hops[:, :n, :n]
+
+
+class Attention(nn.Module):
+    """Multi-head attention with an additive bias ``[B, heads, Q, K]`` (or a key mask ``[B, K]``)."""
+
+    def __init__(self, hidden: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.q = nn.Linear(hidden, hidden)
+        self.kv = nn.Linear(hidden, 2 * hidden)
+        self.out = nn.Linear(hidden, hidden)
+
+    def keys_values(self, memory: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-head keys and values ``[B, heads, M, H / heads]`` of ``memory [B, M, H]`` (cacheable)."""
+        b, _, h = memory.shape
+        k, v = self.kv(memory).view(b, -1, self.heads, 2 * h // self.heads).transpose(1, 2).chunk(2, dim=3)
+        return k, v
+
+    def forward(
+        self,
+        x: torch.Tensor,
+        memory: torch.Tensor | tuple[torch.Tensor, torch.Tensor],
+        bias: torch.Tensor | None = None,
+        keys: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """Attend from ``x [B, Q, H]`` over ``memory [B, M, H]`` (or its :meth:`keys_values`)."""
+        b, q_len, h = x.shape
+        q = self.q(x).view(b, q_len, self.heads, h // self.heads).transpose(1, 2)
+        k, v = self.keys_values(memory) if isinstance(memory, torch.Tensor) else memory
+        if keys is not None:
+            mask = torch.zeros(b, 1, 1, k.shape[2], dtype=x.dtype, device=x.device)
+            mask = mask.masked_fill(~keys[:, None, None, :], -1e9)
+            bias = mask if bias is None else bias + mask
+        out = F.scaled_dot_product_attention(q, k, v, attn_mask=bias)  # no attention dropout: 5x slower on CPU
+        return self.out(out.transpose(1, 2).reshape(b, q_len, h))
+
+
+class CrossLayer(nn.Module):
+    """Post-norm transformer layer: biased self-attention, cross-attention to the words, feed-forward
+    (dropout on the feed-forward output only: each dropout mask costs as much as the matmul on a CPU)."""
+
+    def __init__(self, hidden: int, heads: int, dropout: float):
+        super().__init__()
+        self.own = Attention(hidden, heads)
+        self.cross = Attention(hidden, heads)
+        self.ffn = nn.Sequential(nn.Linear(hidden, 2 * hidden), nn.GELU(), nn.Linear(2 * hidden, hidden))
+        self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(3))
+        self.drop = nn.Dropout(dropout)
+
+    def forward(
+        self, x: torch.Tensor, bias: torch.Tensor | None, keys: torch.Tensor | None,
+        ctx: torch.Tensor | tuple[torch.Tensor, torch.Tensor], ctx_mask: torch.Tensor, context: torch.Tensor | None = None,
+    ) -> torch.Tensor:  # fmt: skip
+        """``x [B, Q, H]`` attends over itself (or ``context [B, M, H]`` whose first Q rows are ``x``; ``keys``
+        masks them, ``bias`` adds to the scores) and over the words ``ctx`` (or their cached keys and values)."""
+        x = self.norms[0](x + self.own(x, x if context is None else context, bias, keys))
+        x = self.norms[1](x + self.cross(x, ctx, keys=ctx_mask))
+        return self.norms[2](x + self.drop(self.ffn(x)))
+
+
+class NameGrounding(WordGrounding):
+    """:class:`WordGrounding` whose relevance comes from the name embeddings' match with the words
+    (:meth:`PretrainedText.matches`) instead of the learned word embedding: every channel with a
+    name takes part, whether or not the training instructions ever use that word."""
+
+    def __init__(self, channels: Sequence[tuple[str, str]]):
+        nn.Module.__init__(self)
+        names = list(dict.fromkeys(block for block, _ in channels))
+        onehot = np.zeros((len(channels), len(names)), dtype=np.float32)
+        for i, (block, words) in enumerate(channels):
+            if words:
+                onehot[i, names.index(block)] = 1.0
+        self.register_buffer("blocks", torch.from_numpy(onehot))  # [D, G]
+        self.scale = nn.Parameter(torch.tensor(10.0))
+        self.shift = nn.Parameter(torch.tensor(0.75))
+
+    def relevance_from(self, match: torch.Tensor) -> torch.Tensor:
+        """``[B, D]`` relevance from each channel name's best cosine with the words ``match [B, D]``."""
+        return torch.sigmoid(self.scale * (match - self.shift)) * self.blocks.sum(1)
+
+
+class GraphTransformer(LearnedAgent):
+    """Dual-scale graph transformer with frozen pretrained language (see the module docstring)."""
+
+    name = "graph_transformer"
+    defaults = {"il": 1.0, "rl": 0.0, "ge": 1.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
+    replays = False  # every step runs with gradients (the transformer over a growing graph)
+
+    def __init__(
+        self,
+        config: AgentConfig,
+        vocab: Vocab,
+        feature_dim: int,
+        angle_dim: int,
+        channels: Sequence[tuple[str, str]] | None = None,
+    ):
+        if config.hidden % config.heads:
+            raise ConfigError(f"agent.hidden ({config.hidden}) must be a multiple of agent.heads ({config.heads})")
+        self._channels = list(channels) if channels else None
+        super().__init__(config, vocab, feature_dim, angle_dim, channels)
+
+    def build(self, h: int) -> None:
+        cfg = self.config
+        self.cands = CandidateEncoder(self.view_dim + self.angle_dim, h, cfg.dropout)
+        self.text: PretrainedText | None = None
+        if cfg.pretrained_language:
+            self.text = PretrainedText()
+            self.language = None  # the frozen encoder replaces the LSTM
+            self.adapter = nn.Sequential(nn.Linear(DIM, h), nn.LayerNorm(h))
+            self.adapter_ffn = nn.Sequential(nn.Linear(h, 2 * h), nn.GELU(), nn.Linear(2 * h, h))
+            self.summarise = nn.Linear(h, h)
+            if self._channels is not None:
+                names = self.text.phrases([words for _, words in self._channels])
+                self.register_buffer("names", torch.from_numpy(names), persistent=False)  # [D, DIM]
+                self.name_proj = nn.Linear(DIM, h, bias=False)
+                if self.grounding is not None:
+                    self.grounding = NameGrounding(self._channels)
+        self.visited_emb = nn.Embedding(2, h)
+        self.travel_proj = nn.Linear(2, h)
+        self.stop_token = nn.Parameter(torch.zeros(h))
+        self.global_layers = nn.ModuleList(CrossLayer(h, cfg.heads, cfg.dropout) for _ in range(cfg.graph_layers))
+        self.metre_bias = nn.Parameter(torch.ones(cfg.heads))
+        self.hop_bias = nn.Embedding(HOPS + 2, cfg.heads)
+        nn.init.zeros_(self.hop_bias.weight)
+        self.global_score = nn.Sequential(nn.Linear(h, h), nn.GELU(), nn.Linear(h, 1))
+        self.local_tokens = nn.Parameter(torch.randn(2, h) * 0.02)  # STOP, elsewhere
+        self.local_kind = nn.Embedding(2, h)  # candidate, view
+        self.local_layer = CrossLayer(h, cfg.heads, cfg.dropout)
+        self.local_score = nn.Sequential(nn.Linear(h, h), nn.GELU(), nn.Linear(h, 1))
+        self.far_cost = nn.Parameter(torch.tensor(0.5))
+        self.gate = nn.Linear(2 * h, 1)
+        self.fuse_state = nn.Linear(2 * h, h)
+        self.memory: GraphMemory | None = None
+        self.paths: ExploredPaths | None = None
+
+    # --- language -----------------------------------------------------------------------------
+    def reset(self, episodes: list[Episode]) -> None:
+        if self.text is None:
+            super().reset(episodes)  # the LSTM over learned embeddings, the learned word grounding
+        else:
+            self.episodes = list(episodes)
+            texts = [instruction_text(ep, self.config.granularity) for ep in episodes]
+            tokens = self.text.tokens(texts)
+            width = max(len(t) for t in tokens)
+            x = torch.zeros(len(texts), width, DIM)
+            for b, t in enumerate(tokens):
+                x[b, : len(t)] = t
+            dev = self.device
+            mask = (torch.arange(width)[None, :] < torch.tensor([len(t) for t in tokens])[:, None]).to(dev)
+            ctx = self.adapter(x.to(dev))
+            ctx = F.dropout(ctx + self.adapter_ffn(ctx), self.config.dropout, self.training)
+            weights = mask.to(ctx.dtype)[..., None]
+            summary = torch.tanh(self.summarise((ctx * weights).sum(1) / weights.sum(1).clamp(min=1.0)))
+            relevance = None
+            if isinstance(self.grounding, NameGrounding):
+                match = torch.from_numpy(self.text.matches(texts, self.names.cpu().numpy())).to(dev)
+                relevance = self.grounding.relevance_from(match)
+            if not self.config.use_language:
+                ctx, summary = ctx * 0.0, summary * 0.0
+                relevance = relevance * 0.0 if relevance is not None else None
+            self.ctx, self.ctx_mask, self.summary, self.relevance = ctx, mask, summary, relevance
+        self.memory = GraphMemory(len(episodes), self.config.hidden, self.device)
+        self.paths = ExploredPaths(len(episodes))
+        self.words: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+
+    def word_keys(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """The instruction's keys and values for every layer's cross-attention (local first), once per batch."""
+        if self.words is None:
+            layers = [self.local_layer, *(self.global_layers if self.config.global_branch else ())]
+            self.words = [layer.cross.keys_values(self.ctx) for layer in layers]
+        return self.words
+
+    # --- one decision ---------------------------------------------------------------------------
+    def perceive(self, obs: Observation) -> tuple[torch.Tensor, torch.Tensor]:
+        """View tokens ``[B, 36, H]`` and candidate tokens ``[B, K, H]``: the shared encoders plus, with
+        the pretrained language, the name embeddings of what each shows."""
+        views, cands = self.encode(obs)
+        if hasattr(self, "name_proj") and self.config.use_vision:
+            table = self.name_proj(self.names)  # [D, H]: each channel's name in the model's space
+            d = self.feature_dim
+            pano = torch.from_numpy(obs.pano).to(self.device)
+            feats = torch.from_numpy(np.ascontiguousarray(obs.cand_feature[:, :, :d])).to(self.device)
+            views = views + torch.tanh(pano @ table)
+            cands = cands + torch.tanh(feats @ table)
+        return views, cands
+
+    def step(self, obs: Observation) -> StepOutput:
+        assert self.memory is not None and self.paths is not None, "reset() first"
+        b, dev = len(obs), self.device
+        rows = torch.arange(b, device=dev)
+        views, cands = self.perceive(obs)
+        own = self.views(views, self.summary)  # the attended panorama: the visited node's feature
+        mem = self.memory
+        mem.update(~obs.done, obs.node, obs.cand_node, own, cands, obs.position, candidate_positions(obs))
+        self.paths.add(mem)
+        n = mem.size
+        feats, valid = mem.features()
+        metres, hops = self.paths.read(n)
+        current = torch.from_numpy(mem.current.copy()).to(dev)
+        travel = torch.from_numpy(np.minimum(metres[np.arange(b), mem.current], FAR).astype(np.float32)).to(dev)
+        frontier = torch.from_numpy(mem.frontier()).to(dev)
+        visited = torch.from_numpy(mem.visited[:, :n].copy()).to(dev)
+        t = travel[..., None]
+        nodes = feats + self.visited_emb(visited.long()) + self.travel_proj(torch.cat([t / 10.0, 1.0 / (1.0 + t)], 2))
+
+        local, cand_logits = self.local_branch(obs, views, cands)
+        # local scores in the graph's action space: a candidate's is its node's, the rest "elsewhere"
+        cand_slots = np.where(
+            obs.cand_node >= 0, mem.slot_table[np.arange(b)[:, None], np.maximum(obs.cand_node, 0)], -1
+        )
+        far = local[:, 1:2] - F.softplus(self.far_cost) * travel / 10.0  # [B, N]
+        cb, ck = np.nonzero(cand_slots >= 0)
+        idx = (torch.from_numpy(cb).to(dev), torch.from_numpy(cand_slots[cb, ck]).to(dev))
+        node_local = far.index_put(idx, cand_logits[torch.from_numpy(cb).to(dev), torch.from_numpy(ck).to(dev)])
+        local_logits = torch.cat([local[:, :1], node_local], dim=1)  # [B, 1 + N]
+        local_state = self.local_state
+
+        if self.config.global_branch:
+            x = torch.cat([(self.stop_token + nodes[rows, current])[:, None], nodes], dim=1)  # [B, 1 + N, H]
+            keys = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), valid], dim=1)
+            bias = self.graph_bias(metres, hops)
+            for layer, words in zip(self.global_layers, self.word_keys()[1:]):
+                x = layer(x, bias, keys, words, self.ctx_mask)
+            global_logits = self.global_score(x).squeeze(2)
+            both = torch.cat([x[:, 0], local_state], dim=1)
+            lam = torch.sigmoid(self.gate(both))
+            logits = lam * global_logits + (1.0 - lam) * local_logits
+            state = torch.tanh(self.fuse_state(both))
+        else:
+            logits = local_logits
+            state = torch.tanh(self.fuse_state(torch.cat([local_state, local_state], dim=1)))
+        allowed = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), frontier], dim=1)
+        logits = logits.masked_fill(~allowed, -1e9)
+        action_nodes = np.concatenate([np.full((b, 1), -1, dtype=np.int64), mem.slot_nodes()], axis=1)
+        return StepOutput(logits, action_nodes, state, views)
+
+    def local_branch(
+        self, obs: Observation, views: torch.Tensor, cands: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The current panorama's transformer: the STOP and "elsewhere" tokens and the candidates attend over
+        themselves and the 36 views; scores of STOP and "elsewhere" ``[B, 2]`` and of each candidate ``[B, K]``
+        (sets ``local_state``, the STOP token's output)."""
+        b, k = obs.cand_node.shape
+        dev = self.device
+        special = self.local_tokens.expand(b, -1, -1)
+        x = torch.cat([special, cands + self.local_kind.weight[0]], dim=1)
+        context = torch.cat([x, views + self.local_kind.weight[1]], dim=1)
+        keys = torch.cat(
+            [
+                torch.ones(b, 2, dtype=torch.bool, device=dev),
+                torch.from_numpy(obs.cand_mask).to(dev),
+                torch.ones(b, 36, dtype=torch.bool, device=dev),
+            ],
+            dim=1,
+        )
+        x = self.local_layer(x, None, keys, self.word_keys()[0], self.ctx_mask, context)
+        scores = self.local_score(x).squeeze(2)
+        self.local_state = x[:, 0]
+        return scores[:, :2], scores[:, 2:]
+
+    def graph_bias(self, metres: np.ndarray, hops: np.ndarray) -> torch.Tensor:
+        """Self-attention bias ``[B, heads, 1 + N, 1 + N]``: per head, minus a learned rate times the travel
+        metres, plus a learned value per hop count; none to and from the STOP token."""
+        dev = self.device
+        m = torch.from_numpy(np.minimum(metres, FAR).astype(np.float32)).to(dev)
+        hop = torch.from_numpy(np.where(np.isfinite(hops), np.minimum(hops, HOPS), HOPS + 1).astype(np.int64)).to(dev)
+        bias = -F.softplus(self.metre_bias)[None, :, None, None] * (m[:, None] / 10.0)
+        bias = bias + self.hop_bias(hop).permute(0, 3, 1, 2)
+        return F.pad(bias, (1, 0, 1, 0))
+
+    # --- training -------------------------------------------------------------------------------
+    def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
+        """Imitation on teacher-forced episodes plus DAgger: sampled rollouts labelled at the agent's own
+        positions by the shortest route to the nearest target."""
+        il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
+        dagger = self.rollout(env, episodes, "sample", "shortest_route") if self.weight("ge") > 0 else None
+        return self.losses(il=(il,) if il is not None else (), ge=dagger)
