@@ -220,6 +220,20 @@ def test_the_longest_runs_train_first_and_ties_keep_their_order() -> None:
     assert training_order(["speaker_follower", "rcm"]) == [1, 0] and training_order(["gbe", "gbe_no_ge"]) == [0, 1]
 
 
+def test_a_few_runs_on_several_workers_train_in_the_order_that_ends_first() -> None:
+    from soonav.experiments.runner import TRAINING_COST, schedule_end, training_order
+
+    agents = ["random", "explorer", "speaker_follower", "rcm", "auxrn", "gbe_no_ge", "gbe"]  # the demo's runs
+    cost = [TRAINING_COST[a] for a in agents]
+    longest = training_order(agents, workers=1)
+    best = training_order(agents, workers=2)
+    assert sorted(best) == list(range(len(agents)))
+    ends = schedule_end([cost[i] for i in longest], 2), schedule_end([cost[i] for i in best], 2)
+    assert ends[1] < ends[0] - 0.2  # GBE and GBE w/o GE on one worker, the three followers on the other
+    assert ends[1] == pytest.approx(cost[2] + cost[3] + cost[4])  # the followers' worker ends last
+    assert schedule_end([2.0, 1.0, 1.0], 2) == 2.0 and schedule_end([1.0, 1.0, 2.0], 2) == 3.0
+
+
 def test_data_seeds_train_on_several_generated_benchmarks_and_pool_them(cache, capsys):
     out = cache / "ds"
     args = ["benchmark", "granularity", "--budget", "tiny", "--data-seeds", "2", "--jobs", "1", "--out", str(out),

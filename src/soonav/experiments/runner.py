@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -122,8 +123,8 @@ def run_digest(config: dict, bench_dir: Path) -> str:
 #: Relative training time of a run (400 iterations x 16 on 2 idle cores: SF 3m19s, AuxRN 3m49s, RCM with its
 #: critic 4m06s, GBE w/o GE 5m01s, GBE 5m06s): the longest runs start first.
 TRAINING_COST = {
-    "random": 0.0,
-    "explorer": 0.1,
+    "random": 0.02,  # the random agent and the explorer: the final evaluation only
+    "explorer": 0.15,
     "speaker_follower": 1.0,
     "auxrn": 1.15,
     "rcm": 1.24,
@@ -132,10 +133,36 @@ TRAINING_COST = {
 }
 
 
-def training_order(agents: Sequence[str]) -> list[int]:
-    """Indices of runs by agent in the order to train them: longest first (so that ``--jobs`` workers
-    finish together, not one left training a graph agent at the end); ties keep their order."""
-    return sorted(range(len(agents)), key=lambda i: -TRAINING_COST.get(agents[i], 1.0))
+def schedule_end(costs: Sequence[float], workers: int) -> float:
+    """When the last of these runs ends if each starts, in this order, on the first worker free."""
+    free = [0.0] * max(workers, 1)
+    for c in costs:
+        free[free.index(min(free))] += c
+    return max(free)
+
+
+#: Up to this many pending runs, :func:`training_order` tries every order (8! = 40,320 schedules, ~0.2 s).
+EXHAUSTIVE_RUNS = 8
+
+
+def training_order(agents: Sequence[str], workers: int = 1) -> list[int]:
+    """Indices of runs by agent in the order to train them on ``workers`` processes, by the measured costs.
+
+    Longest first (so that workers finish together, not one left training a graph agent at the
+    end; ties keep their order); with several workers and at most :data:`EXHAUSTIVE_RUNS` runs,
+    the order whose schedule ends first when it ends earlier (table3's seven runs on two
+    workers: 3.39 cost units against longest-first's 3.67, about a minute of the demo).
+    """
+    cost = [TRAINING_COST.get(a, 1.0) for a in agents]
+    order = sorted(range(len(agents)), key=lambda i: -cost[i])
+    if workers <= 1 or len(order) > EXHAUSTIVE_RUNS:
+        return order
+    best, best_end = order, schedule_end([cost[i] for i in order], workers)
+    for perm in itertools.permutations(order):
+        end = schedule_end([cost[i] for i in perm], workers)
+        if end < best_end - 1e-9:
+            best, best_end = list(perm), end
+    return best
 
 
 def _finished(run_dir: Path, config: RunConfig) -> dict | None:
@@ -248,7 +275,7 @@ def run_recipe(
             log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
         else:
             pending.append(k)
-    pending = [pending[i] for i in training_order([jobs_list[k][0].agent for k in pending])]
+    pending = [pending[i] for i in training_order([jobs_list[k][0].agent for k in pending], jobs)]
     started = time.perf_counter()
     if not parallel:
         from soonav.training.trainer import Trainer
