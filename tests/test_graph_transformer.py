@@ -152,3 +152,18 @@ def test_no_target_reaches_the_inputs(setup) -> None:
         with torch.no_grad():
             logits.append(agent.step(obs).logits)
     assert torch.equal(logits[0], logits[1])
+
+
+def test_learned_language_needs_no_minilm_and_the_pretrained_one_says_what_to_install(setup, monkeypatch) -> None:
+    import soonav.agents.language as language
+
+    monkeypatch.setattr(language, "available", lambda: False)  # as without the packages
+    monkeypatch.setattr(language, "load_minilm", language.load_minilm.__wrapped__)  # past the loaded model
+    _, env, episodes, _ = setup
+    agent = _agent(setup, pretrained_language=False)
+    obs = env.reset(episodes[:2])
+    agent.reset(episodes[:2])
+    nodes, directions = agent.act(obs)
+    assert nodes.shape == (2,) and directions.shape == (2, 2)
+    with pytest.raises(language.SoonavError, match=r"soonav\[language\]"):
+        _agent(setup, pretrained_language=True)

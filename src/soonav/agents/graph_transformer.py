@@ -250,6 +250,7 @@ class GraphTransformer(LearnedAgent):
         self.memory = GraphMemory(len(episodes), self.config.hidden, self.device)
         self.paths = ExploredPaths(len(episodes))
         self.words: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+        self.table: torch.Tensor | None = None
 
     def word_keys(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """The instruction's keys and values for every layer's cross-attention (local first), once per batch."""
@@ -264,7 +265,9 @@ class GraphTransformer(LearnedAgent):
         the pretrained language, the name embeddings of what each shows."""
         views, cands = self.encode(obs)
         if hasattr(self, "name_proj") and self.config.use_vision:
-            table = self.name_proj(self.names)  # [D, H]: each channel's name in the model's space
+            if self.table is None:  # once per batch: the weights change between batches only
+                self.table = self.name_proj(self.names)  # [D, H]: each channel's name in the model's space
+            table = self.table
             d = self.feature_dim
             pano = torch.from_numpy(obs.pano).to(self.device)
             feats = torch.from_numpy(np.ascontiguousarray(obs.cand_feature[:, :, :d])).to(self.device)
