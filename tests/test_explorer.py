@@ -22,6 +22,7 @@ CHANNELS = [("category", "chair"), ("category", "dining chair"), ("category", "t
 def test_names_read_as_category_channels() -> None:
     assert name_channels("dining chair", CHANNELS) == [1]  # the exact name first
     assert name_channels("office chair", CHANNELS) == [0, 1]  # else the head noun, in category channels only
+    assert name_channels("chairs", CHANNELS) == [0] and name_channels("glass", [("category", "glass")]) == [0]
     assert name_channels("lamp", CHANNELS) == [] and name_channels("chair", None) == []
 
 

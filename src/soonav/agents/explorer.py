@@ -36,15 +36,22 @@ from soonav.scenes import geometry
 
 def name_channels(name: str, channels: Sequence[tuple[str, str]] | None) -> list[int]:
     """The category channels a name reads as: the channels named exactly so, else those whose
-    words end with the name's last word (``dining chair`` -> ``chair``), else none."""
+    words end with the name's last word (``dining chair`` -> ``chair``; a plural ``s`` aside), else none."""
     if not channels or not name:
         return []
-    words = tokenize(name)
-    cats = [(i, tokenize(w)) for i, (block, w) in enumerate(channels) if block == "category" and w]
+    words = [_singular(w) for w in tokenize(name)]
+    cats = [
+        (i, [_singular(t) for t in tokenize(w)]) for i, (block, w) in enumerate(channels) if block == "category" and w
+    ]
     exact = [i for i, w in cats if w == words]
     if exact:
         return exact
     return [i for i, w in cats if w and words and w[-1] == words[-1]]
+
+
+def _singular(word: str) -> str:
+    """``candles`` -> ``candle``; words of three letters or fewer and ``ss`` endings stay."""
+    return word[:-1] if len(word) > 3 and word.endswith("s") and not word.endswith("ss") else word
 
 
 class Explorer(Agent):
