@@ -213,10 +213,10 @@ time.sleep(120)
 def test_the_longest_runs_train_first_and_ties_keep_their_order() -> None:
     from soonav.experiments.runner import training_order
 
-    agents = [v.agent for v in TABLE3.variants] * 2  # random, SF, RCM, AuxRN, GBE w/o GE, GBE; twice (seeds)
+    agents = [v.agent for v in TABLE3.variants] * 2  # random, explorer, SF, RCM, AuxRN, GBE w/o GE, GBE, GT; twice
     order = [agents[i] for i in training_order(agents)]
-    assert order[:4] == ["gbe_no_ge", "gbe", "gbe_no_ge", "gbe"]
-    assert order[4:8] == ["rcm", "rcm", "auxrn", "auxrn"] and order[-2:] == ["random", "random"]
+    assert order[:6] == ["graph_transformer", "graph_transformer", "gbe_no_ge", "gbe", "gbe_no_ge", "gbe"]
+    assert order[6:10] == ["rcm", "rcm", "auxrn", "auxrn"] and order[-2:] == ["random", "random"]
     assert training_order(["speaker_follower", "rcm"]) == [1, 0] and training_order(["gbe", "gbe_no_ge"]) == [0, 1]
 
 

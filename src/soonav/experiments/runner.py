@@ -130,6 +130,7 @@ TRAINING_COST = {
     "rcm": 1.24,
     "gbe_no_ge": 1.52,
     "gbe": 1.52,
+    "graph_transformer": 5.2,  # benchmarks/train.py beside GBE on the same busy cores: 5.7 vs 19.5 episodes/s
 }
 
 
