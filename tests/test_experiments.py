@@ -9,6 +9,8 @@ from soonav.cli import main
 from soonav.experiments.recipes import RECIPES, TABLE3, get_recipe
 from soonav.experiments.report import cell, format_text_table, paper_rows
 
+DEMO = TABLE3.paper_rows_only()  # what soonav demo trains
+
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
@@ -22,12 +24,13 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     text = capsys.readouterr().out
     assert "Expected: about" in text.splitlines()[0]  # says how long up front
     table = text[text.index("Table 3") :]
-    for label in ("Random", "Speaker-Follower", "RCM", "AuxRN", "GBE w/o GE", "GBE"):
+    for label in ("Random", "Explorer", "Speaker-Follower", "RCM", "AuxRN", "GBE w/o GE", "GBE"):
         assert any(line.startswith(label + " ") for line in table.splitlines()), label
+    assert "Graph transformer" not in table  # rows beyond the paper: soonav demo --beyond-paper
     for split in ("Val seen instruction", "Val seen house", "Unseen house (test)"):
         assert split in table
     report = json.loads((out / "report.json").read_text())
-    assert [r["label"] for r in report["rows"]] == [v.label for v in TABLE3.variants]
+    assert [r["label"] for r in report["rows"]] == [v.label for v in DEMO.variants]
     assert report["splits"][-2:] == ["val_unseen_house", "test"]  # selection split and test side by side
     for row in report["rows"]:
         for split in report["splits"]:
@@ -44,7 +47,7 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     assert "Published (SOON paper" in md and "different data" in md
     assert "## Where the agents stop" in md and "## The paper's findings" in md and "## 95% intervals" in md
     stopping = {r["label"]: r["splits"] for r in report["stopping"]}
-    assert set(stopping) == {v.label for v in TABLE3.variants}
+    assert set(stopping) == {v.label for v in DEMO.variants}
     for cells in stopping.values():
         for c in cells.values():
             assert 0.0 <= c["stopped_on_target"] <= c["reached"] <= 1.0 and c["episodes"] > 0
@@ -59,12 +62,20 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     assert main(["eval", "--strict", "--annotations", f"{bench}/FAO/test.json", "--submission", str(sub)]) == 0
     # a second run re-uses the finished runs instead of training again
     assert main(["demo", "--budget", "tiny", "--out", str(out)]) == 0
-    assert capsys.readouterr().out.count("re-used the finished run") == len(TABLE3.variants)
+    assert capsys.readouterr().out.count("re-used the finished run") == len(DEMO.variants)
     # another recipe sharing the runs folder re-uses the identical GBE run (both modalities on)
     args = ["benchmark", "modalities", "--budget", "tiny", "--runs", str(out / "runs"), "--out", str(cache / "mod")]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert text.count("re-used the finished run") == 1 and "vision on, language on" in text
+
+
+def test_the_demo_leaves_the_rows_beyond_the_paper_out():
+    beyond = [v.label for v in TABLE3.variants if v.beyond_paper]
+    assert beyond == ["Graph transformer (beyond the paper)"]
+    assert [v.label for v in DEMO.variants] == [v.label for v in TABLE3.variants if not v.beyond_paper]
+    assert ("GBE", "Explorer (name only, hand-written floor)") in DEMO.findings
+    assert all(beyond[0] not in pair for pair in DEMO.findings) and any(beyond[0] in p for p in TABLE3.findings)
 
 
 def test_recipes_cover_the_papers_tables():
@@ -78,7 +89,7 @@ def test_recipes_cover_the_papers_tables():
 def test_cells_and_tables():
     assert cell({"mean": 0.1234, "std": 0.01}, "SR", True) == "12.3±1.0"
     assert cell({"mean": 5.2, "std": 0.0}, "NE", False) == "5.2"
-    rows = paper_rows(TABLE3, list(TABLE3.splits))
+    rows = paper_rows(DEMO, list(DEMO.splits))
     assert rows[-1][:5] == ["GBE", "98.6", "98.4", "97.9", "44.2"]
     text = format_text_table(rows, TABLE3, list(TABLE3.splits))
     assert "Unseen house (test)" in text.splitlines()[0] and text.splitlines()[1].split()[:4] == [

@@ -6,6 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
+from soonav.agents import learns
 from soonav.data import Benchmark
 from soonav.errors import SoonavError
 from soonav.experiments.recipes import BUDGETS, RECIPES, get_budget, get_recipe
@@ -42,6 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--out", default="runs/demo")
     d.add_argument("--jobs", type=int, default=2, help="runs trained at once (processes)")
     d.add_argument("--runs", default=None, help="where runs live (default <out>/runs)")
+    d.add_argument(
+        "--beyond-paper",
+        dest="paper_rows_only",
+        action="store_false",
+        help="also train the rows beyond the paper (the graph transformer: about 20 more minutes)",
+    )
     d.add_argument("overrides", nargs="*")
     d.set_defaults(
         func=run_demo, recipe="table3", data="fao-synth", data_root=None, seeds=1, outputs={"out": True, "runs": True}
@@ -67,6 +74,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run_benchmark(args: argparse.Namespace) -> int:
     """Resolve the data, train every variant, print the table and write the report."""
     recipe, budget = get_recipe(args.recipe), get_budget(args.budget)
+    if getattr(args, "paper_rows_only", False):
+        recipe = recipe.paper_rows_only()
     started = time.perf_counter()
     data_seeds = getattr(args, "data_seeds", 1)
     if args.seeds < 1 or data_seeds < 1 or args.jobs < 1:
@@ -95,10 +104,16 @@ def run_benchmark(args: argparse.Namespace) -> int:
 def run_demo(args: argparse.Namespace) -> int:
     """Say what will happen and how long it takes, then run the table3 recipe."""
     budget = get_budget(args.budget)
+    recipe = get_recipe(args.recipe)
+    if args.paper_rows_only:
+        recipe = recipe.paper_rows_only()
+    trained = [v.label for v in recipe.variants if learns(v.agent)]
+    untrained = [v.label for v in recipe.variants if not learns(v.agent)]
     print(
-        f"soonav demo: generates the fao-synth houses on first use, trains 5 agents (Speaker-Follower, RCM, AuxRN, "
-        f"GBE w/o GE, GBE; Random needs no training) for {budget.iterations} iterations each, evaluates every split "
-        f"and prints the paper's Table 3. Expected: about {budget.minutes:.0f} minutes on 2 CPU cores. "
+        f"soonav demo: generates the fao-synth houses on first use, trains {len(trained)} agents ({', '.join(trained)}; "
+        f"{' and '.join(untrained)} need no training) for {budget.iterations} iterations each, evaluates every split "
+        f"and prints the paper's Table 3. Expected: about {budget.minutes:.0f} minutes on 2 CPU cores"
+        f"{'' if args.paper_rows_only else ' plus about 20 for the rows beyond the paper'}. "
         f"Output: {args.out}/report.md",
         flush=True,
     )

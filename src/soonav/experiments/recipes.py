@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from soonav.config import GBE_ADDITIONS
@@ -17,6 +18,7 @@ class Variant:
     agent: str
     overrides: tuple[str, ...] = ()
     paper: dict[str, tuple] = field(default_factory=dict, compare=False, hash=False)
+    beyond_paper: bool = False  # a method past the paper's (``soonav demo`` leaves such rows out)
 
 
 @dataclass(frozen=True)
@@ -30,6 +32,13 @@ class Recipe:
     metrics: tuple[str, ...]
     data: str | None = None  # forced benchmark (r2r); None: the --data given
     findings: tuple[tuple[str, str], ...] = ()  # (row, row) pairs the paper finds the first ahead of the second
+
+    def paper_rows_only(self) -> Recipe:
+        """This recipe without its rows beyond the paper (and their findings): what ``soonav demo`` trains."""
+        keep = tuple(v for v in self.variants if not v.beyond_paper)
+        labels = {v.label for v in keep}
+        findings = tuple(f for f in self.findings if f[0] in labels and f[1] in labels)
+        return dataclasses.replace(self, variants=keep, findings=findings)
 
 
 @dataclass(frozen=True)
@@ -83,7 +92,7 @@ TABLE3 = Recipe(
         Variant("AuxRN", "auxrn", paper=T3["auxrn"]),
         Variant("GBE w/o GE", "gbe_no_ge", paper=T3["gbe_no_ge"]),
         Variant("GBE", "gbe", paper=T3["gbe"]),
-        Variant("Graph transformer (beyond the paper)", "graph_transformer"),
+        Variant("Graph transformer (beyond the paper)", "graph_transformer", beyond_paper=True),
     ),
     splits=("val_seen_instrs", "val_seen_house", "val_unseen_house", "test"),
     metrics=("OSR", "SR", "SPL", "SFPL"),
@@ -168,15 +177,23 @@ GBE_ABLATION = Recipe(
 
 GRAPH_TRANSFORMER_ABLATION = Recipe(
     name="graph-transformer-ablation",
-    title="Graph transformer (beyond the paper): without its global branch, without the pretrained language (SR / SPL / SFPL, %)",
+    title="Graph transformer (beyond the paper) beside GBE, without its global branch, without the pretrained language"
+    " (SR / SPL / SFPL, %)",
     variants=(
-        Variant("Graph transformer", "graph_transformer"),
-        Variant("w/o global branch", "graph_transformer", ("agent.global_branch=false",)),
-        Variant("w/o pretrained language", "graph_transformer", ("agent.pretrained_language=false",)),
+        Variant("GBE", "gbe"),
+        Variant("Graph transformer", "graph_transformer", beyond_paper=True),
+        Variant("w/o global branch", "graph_transformer", ("agent.global_branch=false",), beyond_paper=True),
+        Variant(
+            "w/o pretrained language", "graph_transformer", ("agent.pretrained_language=false",), beyond_paper=True
+        ),
     ),
     splits=("val_unseen_house", "test"),
     metrics=("SR", "SPL", "SFPL"),
-    findings=(("Graph transformer", "w/o global branch"), ("Graph transformer", "w/o pretrained language")),
+    findings=(
+        ("Graph transformer", "GBE"),
+        ("Graph transformer", "w/o global branch"),
+        ("Graph transformer", "w/o pretrained language"),
+    ),
 )
 
 RECIPES = {r.name: r for r in (TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION, GRAPH_TRANSFORMER_ABLATION)}
