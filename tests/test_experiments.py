@@ -79,7 +79,19 @@ def test_the_demo_leaves_the_rows_beyond_the_paper_out():
 
 
 def test_recipes_cover_the_papers_tables():
-    assert set(RECIPES) == {"table3", "modalities", "granularity", "r2r", "gbe-ablation", "graph-transformer-ablation"}
+    assert set(RECIPES) == {
+        "table3", "modalities", "granularity", "r2r", "gbe-ablation", "speaker-follower", "graph-transformer-ablation"
+    }  # fmt: skip
+    for recipe in (
+        "table3",
+        "r2r",
+        "speaker-follower",
+    ):  # Speaker-Follower rows are the method: with its speaker's items
+        assert (
+            get_recipe(recipe)
+            .variants[[v.label for v in get_recipe(recipe).variants].index("Speaker-Follower")]
+            .augment
+        )
     assert [v.overrides for v in get_recipe("granularity").variants][0] == ("agent.granularity=name",)
     assert len({v.overrides for v in get_recipe("modalities").variants}) == 4
     with pytest.raises(Exception, match="unknown recipe"):
@@ -256,3 +268,34 @@ def test_data_seeds_train_on_several_generated_benchmarks_and_pool_them(cache, c
     assert len({Path(r["run_dir"]).name for r in report["runs"]}) == 8  # each data seed has its own runs
     assert main(["benchmark", "granularity", "--data", "fao-reverie", "--data-seeds", "2", "--out", str(out)]) == 2
     assert "needs generated data" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_speaker_follower_rows_train_their_speaker_and_its_items_first(cache, capsys, jobs):
+    from soonav.datasets.fao import read_fao
+
+    out = cache / f"sf{jobs}"
+    args = ["benchmark", "speaker-follower", "--budget", "tiny", "--jobs", str(jobs), "--out", str(out),
+            "agent.hidden=16", "env.max_steps=6"]  # fmt: skip
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "finished Speaker for Speaker-Follower (seed 0)" in text and "augmented items for Speaker-Follower" in text
+    lines = text.splitlines()
+    at = {
+        key: next(i for i, line in enumerate(lines) if key in line)
+        for key in ("finished Speaker for", "finished 80 augmented", "finished Speaker-Follower (seed 0)")
+    }
+    assert at["finished Speaker for"] < at["finished 80 augmented"] < at["finished Speaker-Follower (seed 0)"]
+    report = json.loads((out / "report.json").read_text())
+    runs = {r["label"]: Path(r["run_dir"]) for r in report["runs"]}
+    augment = {k: json.loads((d / "config.json").read_text())["agent"]["augment"] for k, d in runs.items()}
+    assert augment["Follower (no augmentation)"] == ""
+    items = read_fao(augment["Speaker-Follower"])
+    assert len(items) == 80 and all(it.instr_id.startswith("aug-") for it in items)  # 10 per tiny train item
+    speaker = Path(augment["Speaker-Follower"]).parent
+    assert speaker.name.startswith("speaker-") and (speaker / "DONE").exists()
+    assert json.loads((speaker / "config.json").read_text())["train"]["seed"] == 0
+    # again: every row is re-used and nothing of the speaker stage runs twice
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert text.count("re-used the finished run") == 2 and "finished" not in text.replace("the finished run", "")

@@ -39,40 +39,9 @@ def register_augment(data_sub: argparse._SubParsersAction) -> None:
 
 def run_augment(args: argparse.Namespace) -> int:
     """Describe sampled pairs with the speaker and write them; print its per-word NLL on the validation splits."""
-    import numpy as np
-    import torch
-
-    from soonav.agents.speaker import likelihood_gap
     from soonav.data import Benchmark
-    from soonav.datasets.augment import augmented_items, pair_episodes, sample_pairs
-    from soonav.datasets.fao import read_fao, validate_items, write_fao
-    from soonav.env import SoonEnv
-    from soonav.errors import DataError
-    from soonav.training.run import Run
+    from soonav.training.augmentation import write_augmentation
 
-    if args.paths < 1:
-        raise DataError(f"--paths must be >= 1, not {args.paths}")
-    run = Run.open(args.speaker)
-    if run.agent_name != "speaker":
-        raise DataError(f"the run trained '{run.agent_name}', not a speaker", file=str(args.speaker))
     bench = Benchmark.open(args.data, data_root=args.data_root)
-    features = run.features(bench)
-    speaker = run.agent("last", features)
-    speaker.eval()
-    env = SoonEnv(bench.graphs, features, run.config.env)
-    torch.manual_seed(args.seed)
-    for split in bench.eval_splits:
-        if split != "test":
-            gap = likelihood_gap(speaker.scorer, env, bench.episodes(split)[: args.batch_size * 4])
-            print(f"speaker on {split}: NLL per word {gap['nll_word']:.3f} (other items' descriptions "
-                  f"{gap['nll_word_other']:.3f}; true one likelier for {100 * gap['own_preferred']:.0f}%)")  # fmt: skip
-    pairs = sample_pairs(bench.items("train"), bench.graphs, args.paths, np.random.default_rng(args.seed))
-    episodes = pair_episodes(pairs)
-    texts: list[str] = []
-    for start in range(0, len(episodes), args.batch_size):
-        texts += speaker.scorer.describe(env, episodes[start : start + args.batch_size])
-    items = augmented_items(pairs, texts)
-    write_fao(items, args.out)
-    validate_items(read_fao(args.out), bench.graphs, file=str(args.out))
-    print(f"wrote {len(items)} speaker-described items to {args.out}, e.g. '{texts[0]}'")
+    write_augmentation(args.speaker, bench, args.paths, args.out, args.seed, args.batch_size)
     return 0

@@ -107,7 +107,7 @@ def run_demo(args: argparse.Namespace) -> int:
     recipe = get_recipe(args.recipe)
     if args.paper_rows_only:
         recipe = recipe.paper_rows_only()
-    trained = [v.label for v in recipe.variants if learns(v.agent)]
+    trained = [v.label + (" after its speaker" if v.augment else "") for v in recipe.variants if learns(v.agent)]
     untrained = [v.label for v in recipe.variants if not learns(v.agent)]
     print(
         f"soonav demo: generates the fao-synth houses on first use, trains {len(trained)} agents ({', '.join(trained)}; "

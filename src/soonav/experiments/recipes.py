@@ -11,6 +11,23 @@ from soonav.experiments import paper
 
 
 @dataclass(frozen=True)
+class Augmentation:
+    """Speaker-Follower's first two stages, run before its row trains: a speaker (``--agent speaker``) at the
+    row's budget, seed and overrides, then ``per_item`` speaker-described (object, start) pairs per train item
+    (at most ``max_paths``) that the follower mixes into its batches (``agent.augment``).
+
+    The SF paper augments R2R's 14k training instructions with 178k (about 12 per instruction).
+    """
+
+    per_item: int = 10
+    max_paths: int = 20_000
+
+    def paths(self, train_items: int) -> int:
+        """How many augmented items a benchmark with ``train_items`` training items gets."""
+        return max(1, min(self.per_item * train_items, self.max_paths))
+
+
+@dataclass(frozen=True)
 class Variant:
     """One row of a results table: an agent with config overrides."""
 
@@ -19,6 +36,7 @@ class Variant:
     overrides: tuple[str, ...] = ()
     paper: dict[str, tuple] = field(default_factory=dict, compare=False, hash=False)
     beyond_paper: bool = False  # a method past the paper's (``soonav demo`` leaves such rows out)
+    augment: Augmentation | None = None  # trained on a speaker's augmented items (Speaker-Follower)
 
 
 @dataclass(frozen=True)
@@ -81,13 +99,17 @@ BUDGETS = {
 }
 
 T3 = paper.TABLE3
+#: Speaker-Follower in every table: the follower trained on the original items plus the speaker's. Its
+#: pragmatic inference (``agent.pragmatic_candidates``) is the SF paper's beam-search setting, which walks
+#: several routes before choosing one, so no single-run table uses it.
+SF_AUGMENTATION = Augmentation()
 TABLE3 = Recipe(
     name="table3",
     title="Table 3: baselines and GBE (OSR / SR / SPL / SFPL, %)",
     variants=(
         Variant("Random", "random", paper=T3["random"]),
         Variant("Explorer (name only, hand-written floor)", "explorer"),
-        Variant("Speaker-Follower", "speaker_follower", paper=T3["speaker_follower"]),
+        Variant("Speaker-Follower", "speaker_follower", paper=T3["speaker_follower"], augment=SF_AUGMENTATION),
         Variant("RCM", "rcm", paper=T3["rcm"]),
         Variant("AuxRN", "auxrn", paper=T3["auxrn"]),
         Variant("GBE w/o GE", "gbe_no_ge", paper=T3["gbe_no_ge"]),
@@ -149,7 +171,12 @@ R2R = Recipe(
     name="r2r",
     title="Table 6 layout on R2R: NE (m) / OSR / SR / SPL (%)",
     variants=(
-        Variant("Speaker-Follower", "speaker_follower", paper={"val_unseen": paper.R2R["Speaker-Follower"]}),
+        Variant(
+            "Speaker-Follower",
+            "speaker_follower",
+            paper={"val_unseen": paper.R2R["Speaker-Follower"]},
+            augment=SF_AUGMENTATION,
+        ),
         Variant("RCM", "rcm", paper={"val_unseen": paper.R2R["RCM"]}),
         Variant("GBE", "gbe", paper={"val_unseen": paper.R2R["GBE"]}),
     ),
@@ -175,6 +202,18 @@ GBE_ABLATION = Recipe(
     ),
 )
 
+SPEAKER_FOLLOWER = Recipe(
+    name="speaker-follower",
+    title="Speaker-Follower with and without the speaker's augmented items (the SF paper's finding; SR / SPL / SFPL, %)",
+    variants=(
+        Variant("Follower (no augmentation)", "speaker_follower"),
+        Variant("Speaker-Follower", "speaker_follower", paper=T3["speaker_follower"], augment=SF_AUGMENTATION),
+    ),
+    splits=("val_unseen_house", "test"),
+    metrics=("SR", "SPL", "SFPL"),
+    findings=(("Speaker-Follower", "Follower (no augmentation)"),),
+)
+
 GRAPH_TRANSFORMER_ABLATION = Recipe(
     name="graph-transformer-ablation",
     title="Graph transformer (beyond the paper) beside GBE, without its global branch, without the pretrained language"
@@ -196,7 +235,10 @@ GRAPH_TRANSFORMER_ABLATION = Recipe(
     ),
 )
 
-RECIPES = {r.name: r for r in (TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION, GRAPH_TRANSFORMER_ABLATION)}
+RECIPES = {
+    r.name: r
+    for r in (TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION, SPEAKER_FOLLOWER, GRAPH_TRANSFORMER_ABLATION)
+}
 
 
 def get_recipe(name: str) -> Recipe:

@@ -125,6 +125,7 @@ def run_digest(config: dict, bench_dir: Path) -> str:
 TRAINING_COST = {
     "random": 0.02,  # the random agent and the explorer: the final evaluation only
     "explorer": 0.15,
+    "speaker": 0.8,  # Speaker-Follower's speaker (its own stage: it trains before the follower)
     "speaker_follower": 1.0,
     "auxrn": 1.15,
     "rcm": 1.24,
@@ -240,6 +241,51 @@ def resume_or_restart(run_dir: Path) -> dict[str, bool]:
     return {"resume": False, "overwrite": True}
 
 
+@dataclass
+class Task:
+    """One job of a recipe: train a run (``config``) or write a speaker's augmented items (``augment``), after
+    the tasks named in ``needs`` (keys: a run's folder, an augmentation file)."""
+
+    key: str
+    label: str
+    config: RunConfig | None = None
+    augment: tuple[str, str, int, int] | None = None  # (speaker run, benchmark, paths, seed)
+    needs: tuple[str, ...] = ()
+    result: int | None = None  # index of the recipe's (variant, seed) this run is the row of
+
+
+def _augment_job(speaker_dir: str, bench_dir: str, paths: int, seed: int, out: str) -> float:
+    """Write a speaker run's augmented items (in a worker process for ``--jobs``); returns its seconds."""
+    from soonav.training.augmentation import write_augmentation
+
+    t0 = time.perf_counter()
+    write_augmentation(speaker_dir, Benchmark.open(bench_dir), paths, out, seed, log=lambda _: None)
+    return time.perf_counter() - t0
+
+
+def augmentation_tasks(
+    variant: Variant, seed: int, bench_dir: Path, bench: Benchmark, runs: Path, budget: Budget,
+    overrides: Sequence[str],
+) -> tuple[list[Task], tuple[str, ...]]:  # fmt: skip
+    """A row's speaker run and its augmented items (the tasks not yet done), and the follower's overrides that
+    read them. Both live with the speaker run, so every row and recipe on that speaker shares them."""
+    from soonav.training.augmentation import augmentation_file
+
+    assert variant.augment is not None
+    speaker = run_config(Variant("speaker", "speaker"), seed, bench_dir, runs, budget, overrides)
+    paths = variant.augment.paths(len(bench.items("train")))
+    file = augmentation_file(speaker.out, paths, seed)
+    tasks = []
+    if not file.exists():
+        if _finished(Path(speaker.out), speaker) is None:
+            tasks.append(Task(speaker.out, f"Speaker for {variant.label} (seed {seed})", config=speaker))
+        tasks.append(
+            Task(str(file), f"{paths} augmented items for {variant.label} (seed {seed})",
+                 augment=(speaker.out, str(bench_dir), paths, seed), needs=(speaker.out,) if tasks else ())
+        )  # fmt: skip
+    return tasks, (f"agent.augment={file}",)
+
+
 def run_recipe(
     recipe: Recipe,
     bench_dir: Path,
@@ -253,19 +299,24 @@ def run_recipe(
 ) -> list[RunResult]:
     """Train every variant for seeds 0..seeds-1 and return the results in recipe order.
 
-    Identical finished runs under ``runs`` are re-used. ``jobs`` > 1 trains that many runs
-    at once in worker processes (one torch thread each; per-run progress bars are then
-    replaced by a line per finished run).
+    Identical finished runs under ``runs`` are re-used. A row with :attr:`Variant.augment` first trains
+    its speaker and writes the speaker's items (once: later rows and recipes re-use both). ``jobs`` > 1
+    trains that many runs at once in worker processes (one torch thread each; per-run progress bars are
+    then replaced by a line per finished run), each starting once what it needs is done.
     """
     bench = Benchmark.open(bench_dir)
     column_splits(recipe, bench)  # fails early, naming the split, when the benchmark lacks one
     jobs_list = [(v, s) for v in recipe.variants for s in range(seeds)]
-    parallel = jobs > 1
     selection_split(bench)  # fails early, naming the folder, when the benchmark has none
-    configs = [run_config(v, s, bench_dir, runs, budget, overrides) for v, s in jobs_list]
     results: dict[int, RunResult] = {}
-    pending = []
-    for k, ((variant, seed), config) in enumerate(zip(jobs_list, configs, strict=True)):
+    pending: list[Task] = []
+    for k, (variant, seed) in enumerate(jobs_list):
+        stages, extra = (
+            augmentation_tasks(variant, seed, bench_dir, bench, runs, budget, overrides)
+            if variant.augment
+            else ([], ())
+        )
+        config = run_config(variant, seed, bench_dir, runs, budget, [*overrides, *extra])
         done = _finished(Path(config.out), config)
         if done is None and (earlier := _finished_before(runs, config, seed)) is not None:
             config.out, done = str(earlier[0]), earlier[1]
@@ -274,44 +325,73 @@ def run_recipe(
                 variant, seed, Path(config.out), done["final"]["splits"], done.get("history", []), 0.0, True
             )
             log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
-        else:
-            pending.append(k)
-    pending = [pending[i] for i in training_order([jobs_list[k][0].agent for k in pending], jobs)]
+            continue
+        known = {t.key for t in pending}
+        pending += [t for t in stages if t.key not in known]  # two rows on one speaker share its tasks
+        needs = tuple(t.key for t in stages[-1:])
+        pending.append(Task(config.out, f"{variant.label} (seed {seed})", config=config, needs=needs, result=k))
+    # what unblocks others first, then the runs longest first (several workers: the order that ends first)
+    first = [t for t in pending if t.result is None]
+    rows = [t for t in pending if t.result is not None]
+    rows = [rows[i] for i in training_order([t.config.agent_name for t in rows if t.config], jobs)]
+    order = first + rows
     started = time.perf_counter()
-    if not parallel:
+
+    def finished(task: Task, outcome: tuple | float, n: int) -> None:
+        seconds = outcome if isinstance(outcome, float) else outcome[2]
+        if task.result is not None:
+            assert task.config is not None and isinstance(outcome, tuple)
+            variant, seed = jobs_list[task.result]
+            results[task.result] = RunResult(variant, seed, Path(task.config.out), outcome[0], outcome[1], seconds)
+        elapsed = time.perf_counter() - started
+        log(f"[{n}/{len(order)}] finished {task.label} in {_minutes(seconds)}  (elapsed {_minutes(elapsed)}, "
+            f"ETA {_minutes(elapsed / n * (len(order) - n))})")  # fmt: skip
+
+    if jobs <= 1:
         from soonav.training.trainer import Trainer
 
-        for n, k in enumerate(pending):
-            (variant, seed), config = jobs_list[k], configs[k]
-            elapsed = time.perf_counter() - started
-            eta = f", ETA {_minutes(elapsed / n * (len(pending) - n))}" if n else ""
+        for n, task in enumerate(order, 1):
             log(
-                f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): {config.train.iterations} iterations  (elapsed {_minutes(elapsed)}{eta})"
+                f"[{n}/{len(order)}] {task.label}"
+                + (f": {task.config.train.iterations} iterations" if task.config else "")
             )
             t0 = time.perf_counter()
-            trainer = Trainer(config, bench=bench, **resume_or_restart(Path(config.out)))
+            if task.augment:
+                finished(task, _augment_job(*task.augment, task.key), n)
+                continue
+            assert task.config is not None
+            trainer = Trainer(task.config, bench=bench, **resume_or_restart(Path(task.config.out)))
             final = trainer.fit()
-            results[k] = RunResult(
-                variant, seed, Path(config.out), final["splits"], trainer.history, time.perf_counter() - t0
-            )
-    elif pending:
+            finished(task, (final["splits"], trainer.history, time.perf_counter() - t0), n)
+    elif order:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
-        log(f"training {len(pending)} run(s), {jobs} at a time")
+        log(
+            f"training {len(rows)} run(s), {jobs} at a time"
+            + (f" ({len(first)} speaker stage(s) first)" if first else "")
+        )
         context = multiprocessing.get_context("spawn")
+        done_keys: set[str] = set()
+        waiting = list(order)
         with ProcessPoolExecutor(jobs, context, initializer=exit_with_parent, initargs=(os.getpid(),)) as pool:
-            futures = {pool.submit(_train_job, to_dict(configs[k]), True): k for k in pending}
-            for n, future in enumerate(as_completed(futures), 1):
-                k = futures[future]
-                (variant, seed), config = jobs_list[k], configs[k]
-                final, history, seconds = future.result()
-                results[k] = RunResult(variant, seed, Path(config.out), final, history, seconds)
-                elapsed = time.perf_counter() - started
-                eta = _minutes(elapsed / n * (len(pending) - n))
-                log(
-                    f"[{n}/{len(pending)}] finished {variant.label} (seed {seed}) in {_minutes(seconds)}  (elapsed {_minutes(elapsed)}, ETA {eta})"
-                )
+            running: dict[Future, Task] = {}
+            n = 0
+            while waiting or running:
+                for task in [t for t in waiting if set(t.needs) <= done_keys][: jobs - len(running)]:
+                    waiting.remove(task)
+                    if task.augment:
+                        running[pool.submit(_augment_job, *task.augment, task.key)] = task
+                    else:
+                        assert task.config is not None
+                        running[pool.submit(_train_job, to_dict(task.config), True)] = task
+                if not running:
+                    raise SoonavError(f"recipe tasks wait on tasks that never run: {[t.label for t in waiting]}")
+                for future in wait(running, return_when=FIRST_COMPLETED).done:
+                    task = running.pop(future)
+                    n += 1
+                    finished(task, future.result(), n)
+                    done_keys.add(task.key)
     for r in results.values():
         r.bench, r.data_seed = bench, data_seed
     return [results[k] for k in range(len(jobs_list))]
