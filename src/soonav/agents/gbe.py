@@ -32,7 +32,7 @@ from torch import nn
 
 from soonav.agents.base import LearnedAgent, StepOutput, Trace, stack_padded
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
-from soonav.agents.graph_planner import GCN, GraphMemory, normalised_adjacency
+from soonav.agents.graph_planner import GCN, GraphMemory, normalised_adjacency, replayed_features, snapshot
 from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
 
@@ -113,9 +113,8 @@ class GBE(LearnedAgent):
         mem.update(~obs.done, obs.node, obs.cand_node, own, cands, obs.position, candidate_positions(obs))
         n = mem.size
         snap = {
-            "last": mem.last, "adjacency": mem.adj[:, :n, :n].copy(), "visited": mem.visited[:, :n].copy(),
-            "count": mem.count[:, :n].copy(), "slots": mem.slot_nodes().copy(), "local": mem.local(),
-            "frontier": mem.frontier(), "travel": mem.travel().astype(np.float32), "current": mem.current.copy(),
+            **snapshot(mem), "adjacency": mem.adj[:, :n, :n].copy(), "local": mem.local(), "frontier": mem.frontier(),
+            "travel": mem.travel().astype(np.float32), "current": mem.current.copy(),
         }  # fmt: skip
         if self.trace is not None:  # what the replay needs to rebuild this step's graph
             self.trace.steps[-1].update(snap)
@@ -149,24 +148,9 @@ class GBE(LearnedAgent):
         views, cands = self.encode_replay(trace)  # [T, B, 36, H], [T, B, K, H]
         pooled = self.views(views.view(t_n * b, 36, h), self.summary.repeat(t_n, 1)).view(t_n, b, h)
         own = torch.tanh(self.node_proj(self.replay_drop(pooled, "pool")))  # [T, B, H]
-        visited = torch.from_numpy(stack_padded([s["visited"] for s in steps])).to(dev)  # [T, B, N]
-        n = visited.shape[2]
-        vt, vb, vs, ot, ob, os_, ok = ([] for _ in range(7))
-        for t, s in enumerate(steps):
-            if s["last"]:
-                rows, s0, b_, slot, k = s["last"]
-                vt.append(np.full(len(rows), t)), vb.append(rows), vs.append(s0)
-                ot.append(np.full(len(b_), t)), ob.append(b_), os_.append(slot), ok.append(k)
-        vt, vb, vs, ot, ob, os_, ok = (
-            torch.from_numpy(np.concatenate(x)).to(dev) for x in (vt, vb, vs, ot, ob, os_, ok)
-        )
-        vis = own.new_zeros(b, n, h).index_put(
-            (vb, vs), own[vt, vb]
-        )  # a node is visited once (moves go to frontier nodes)
-        seen = own.new_zeros(t_n, b, n, h).index_put((ot, ob, os_), cands[ot, ob, ok], accumulate=True)
-        seen = (own.new_ones(t_n, t_n).tril() @ seen.view(t_n, -1)).view(t_n, b, n, h)  # running sums, not cumsum
-        count = torch.from_numpy(stack_padded([s["count"] for s in steps])).to(dev).clamp(min=1.0).unsqueeze(3)
-        feats = torch.where(visited.unsqueeze(3), vis.unsqueeze(0), seen / count).view(t_n * b, n, h)
+        feats = replayed_features(steps, own, cands)  # [T, B, N, H]
+        n = feats.shape[2]
+        feats = feats.view(t_n * b, n, h)
         slots = stack_padded([s["slots"] for s in steps], -1)
         adjacency = torch.from_numpy(stack_padded([s["adjacency"] for s in steps])).to(dev).view(t_n * b, n, n)
         valid = torch.from_numpy(slots >= 0).to(dev).view(t_n * b, n)

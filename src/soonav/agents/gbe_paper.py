@@ -27,7 +27,7 @@ from torch import nn
 from soonav.agents.base import StepOutput, Trace, stack_padded
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
 from soonav.agents.gbe import GBE
-from soonav.agents.graph_planner import GCN, GraphMemory, normalised_adjacency
+from soonav.agents.graph_planner import GCN, GraphMemory, normalised_adjacency, replayed_features
 from soonav.env import Observation
 
 
@@ -156,20 +156,9 @@ class GBEPaper(GBE):
         """Every step's node features ``[T B, N, H]``, adjacency, slot mask and local rows, from the trace."""
         t_n, b, h = own.shape
         dev = own.device
-        visited = torch.from_numpy(stack_padded([s["visited"] for s in steps])).to(dev)
-        n = visited.shape[2]
-        parts: list[list[np.ndarray]] = [[] for _ in range(7)]
-        for t, s in enumerate(steps):
-            if s["last"]:
-                rows, s0, b_, slot, k = s["last"]
-                for i, x in enumerate((np.full(len(rows), t), rows, s0, np.full(len(b_), t), b_, slot, k)):
-                    parts[i].append(x)
-        vt, vb, vs, ot, ob, os_, ok = (torch.from_numpy(np.concatenate(x)).to(dev) for x in parts)
-        vis = own.new_zeros(b, n, h).index_put((vb, vs), own[vt, vb])
-        seen = own.new_zeros(t_n, b, n, h).index_put((ot, ob, os_), cands[ot, ob, ok], accumulate=True)
-        seen = (own.new_ones(t_n, t_n).tril() @ seen.view(t_n, -1)).view(t_n, b, n, h)
-        count = torch.from_numpy(stack_padded([s["count"] for s in steps])).to(dev).clamp(min=1.0).unsqueeze(3)
-        feats = torch.where(visited.unsqueeze(3), vis.unsqueeze(0), seen / count).view(t_n * b, n, h)
+        feats = replayed_features(steps, own, cands)
+        n = feats.shape[2]
+        feats = feats.view(t_n * b, n, h)
         slots = stack_padded([s["slots"] for s in steps], -1)
         adjacency = torch.from_numpy(stack_padded([s["adjacency"] for s in steps])).to(dev).view(t_n * b, n, n)
         valid = torch.from_numpy(slots >= 0).to(dev).view(t_n * b, n)

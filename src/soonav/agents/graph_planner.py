@@ -8,9 +8,13 @@ feature seen for it. The GCN is a dense, padded batched matmul over the row-norm
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 from torch import nn
+
+from soonav.agents.base import stack_padded
 
 
 def normalised_adjacency(adjacency: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -193,3 +197,34 @@ def graph_output(memory: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
     """``f_g = mean of M over the current node and its neighbours`` ``[B, H]``."""
     weights = local.to(memory.dtype)
     return torch.bmm(weights.unsqueeze(1), memory).squeeze(1) / weights.sum(1, keepdim=True).clamp(min=1.0)
+
+
+def snapshot(memory: GraphMemory) -> dict:
+    """What a replay needs of the memory after one update to rebuild that step's node features."""
+    n = memory.size
+    return {
+        "last": memory.last, "visited": memory.visited[:, :n].copy(), "count": memory.count[:, :n].copy(),
+        "slots": memory.slot_nodes().copy(),
+    }  # fmt: skip
+
+
+def replayed_features(steps: Sequence[dict], own: torch.Tensor, cands: torch.Tensor) -> torch.Tensor:
+    """Every step's node features ``V [T, B, N, H]`` from the steps' :func:`snapshot` records and encodings
+    (``own [T, B, H]``: the visited node's, ``cands [T, B, K, H]``): what :meth:`GraphMemory.features` gave
+    at each step, a visited node's own encoding (from its visit on), an observed node's running mean."""
+    t_n, b, h = own.shape
+    dev = own.device
+    visited = torch.from_numpy(stack_padded([s["visited"] for s in steps])).to(dev)  # [T, B, N]
+    n = visited.shape[2]
+    vt, vb, vs, ot, ob, os_, ok = ([] for _ in range(7))
+    for t, s in enumerate(steps):
+        if s["last"]:
+            rows, s0, b_, slot, k = s["last"]
+            vt.append(np.full(len(rows), t)), vb.append(rows), vs.append(s0)
+            ot.append(np.full(len(b_), t)), ob.append(b_), os_.append(slot), ok.append(k)
+    vt, vb, vs, ot, ob, os_, ok = (torch.from_numpy(np.concatenate(x)).to(dev) for x in (vt, vb, vs, ot, ob, os_, ok))
+    vis = own.new_zeros(b, n, h).index_put((vb, vs), own[vt, vb])  # a node is visited once (moves go to frontier nodes)
+    seen = own.new_zeros(t_n, b, n, h).index_put((ot, ob, os_), cands[ot, ob, ok], accumulate=True)
+    seen = (own.new_ones(t_n, t_n).tril() @ seen.view(t_n, -1)).view(t_n, b, n, h)  # running sums, not cumsum
+    count = torch.from_numpy(stack_padded([s["count"] for s in steps])).to(dev).clamp(min=1.0).unsqueeze(3)
+    return torch.where(visited.unsqueeze(3), vis.unsqueeze(0), seen / count)
