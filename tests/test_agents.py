@@ -19,7 +19,7 @@ from soonav.env import EnvConfig, SoonEnv
 from soonav.env.teachers import exploration_teacher
 from soonav.features import ZeroFeatures
 
-LEARNED = [n for n in AGENTS if learns(n)]
+LEARNED = [n for n in AGENTS if learns(n) and n != "speaker"]  # the learned navigators (a speaker describes)
 
 
 @pytest.fixture(scope="module")

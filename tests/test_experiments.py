@@ -294,7 +294,10 @@ def test_speaker_follower_rows_train_their_speaker_and_its_items_first(cache, ca
     assert len(items) == 80 and all(it.instr_id.startswith("aug-") for it in items)  # 10 per tiny train item
     speaker = Path(augment["Speaker-Follower"]).parent
     assert speaker.name.startswith("speaker-") and (speaker / "DONE").exists()
-    assert json.loads((speaker / "config.json").read_text())["train"]["seed"] == 0
+    speaker_config = json.loads((speaker / "config.json").read_text())["train"]
+    assert speaker_config["seed"] == 0 and speaker_config["iterations"] == 4  # trained at the row's budget
+    logged = [json.loads(line) for line in (speaker / "train.log").read_text().splitlines()]
+    assert max(r["iteration"] for r in logged) == 4 and any("val_nll_word" in r for r in logged)
     # again: every row is re-used and nothing of the speaker stage runs twice
     assert main(args) == 0
     text = capsys.readouterr().out

@@ -52,7 +52,7 @@ def learns(name: str) -> bool:
     """Whether the agent ``name`` has weights to train (the random agent and the explorer have none)."""
     if name not in AGENTS:
         raise ConfigError(f"unknown agent '{name}' (choose from {', '.join(AGENTS)})")
-    return issubclass(AGENTS[name], LearnedAgent)
+    return AGENTS[name].trains
 
 
 def channel_words(features: object) -> list[tuple[str, str]] | None:

@@ -142,6 +142,8 @@ class Agent(nn.Module):
     """
 
     name = "agent"
+    #: Whether the agent has weights to train (hand-written agents: the random agent, the explorer, do not).
+    trains = False
     #: Whether the rollout records :meth:`locate` without a localisation head (``loc``): hand-written pointers.
     points = False
     #: Loss weights of this agent when the config leaves them at None.
@@ -359,6 +361,7 @@ class LearnedAgent(Agent):
     """
 
     replays = True
+    trains = True
 
     def __init__(
         self,

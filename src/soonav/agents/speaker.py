@@ -268,6 +268,7 @@ class Speaker(Agent):
     """
 
     name = "speaker"
+    trains = True
     defaults = {"il": 0.0, "rl": 0.0, "ge": 0.0, "loc": 0.0, "aux": 0.0, "stop": 0.0}
 
     def __init__(self, config: AgentConfig, vocab: Vocab, feature_dim: int, angle_dim: int):
