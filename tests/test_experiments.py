@@ -296,6 +296,7 @@ def test_speaker_follower_rows_train_their_speaker_and_its_items_first(cache, ca
     assert speaker.name.startswith("speaker-") and (speaker / "DONE").exists()
     speaker_config = json.loads((speaker / "config.json").read_text())["train"]
     assert speaker_config["seed"] == 0 and speaker_config["iterations"] == 4  # trained at the row's budget
+    assert speaker_config["final_eval_max_episodes"] == 400  # its final evaluation only logs the NLL
     logged = [json.loads(line) for line in (speaker / "train.log").read_text().splitlines()]
     assert max(r["iteration"] for r in logged) == 4 and any("val_nll_word" in r for r in logged)
     # again: every row is re-used and nothing of the speaker stage runs twice

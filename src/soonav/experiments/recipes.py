@@ -90,9 +90,11 @@ class Budget:
 
 BUDGETS = {
     "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
-    # short: 400 x 16 episodes (was 300 x 16: what the faster training pays for within the demo's 10 minutes)
+    # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 16.5 min on 2 idle cores
+    # at c59ec73: trained agents walk longer episodes than benchmarks/train.py's first iterations (GBE about 13 against
+    # 25.6 episodes/s), and the unseen splits are 152 objects now. Issue 15's target is 10 minutes.
     "short": Budget(
-        "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=10
+        "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=17
     ),
     # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split (GBE: about 3 h a run on 2 cores)
     "full": Budget("full", "default", iterations=6500, batch_size=16, eval_every=500, eval_max_episodes=0, minutes=600),

@@ -263,6 +263,11 @@ def _augment_job(speaker_dir: str, bench_dir: str, paths: int, seed: int, out: s
     return time.perf_counter() - t0
 
 
+#: The speaker stage's own settings (after the recipe's overrides): its navigation scores are zeros, so its
+#: final evaluation only logs the validation NLL, on a few hundred episodes per split (not every episode).
+SPEAKER_STAGE = ("train.final_eval_max_episodes=400",)
+
+
 def augmentation_tasks(
     variant: Variant, seed: int, bench_dir: Path, bench: Benchmark, runs: Path, budget: Budget,
     overrides: Sequence[str],
@@ -272,7 +277,7 @@ def augmentation_tasks(
     from soonav.training.augmentation import augmentation_file
 
     assert variant.augment is not None
-    speaker = run_config(Variant("speaker", "speaker"), seed, bench_dir, runs, budget, overrides)
+    speaker = run_config(Variant("speaker", "speaker"), seed, bench_dir, runs, budget, [*overrides, *SPEAKER_STAGE])
     paths = variant.augment.paths(len(bench.items("train")))
     file = augmentation_file(speaker.out, paths, seed)
     tasks = []
