@@ -33,9 +33,17 @@ REFERENCE = Path(__file__).resolve().parent  # holds the ``reference`` package (
 
 
 def measure(
-    agent: str, iterations: int, batch: int, threads: int, reference: bool, overrides: list[str], warmup: int = 2
+    agent: str,
+    iterations: int,
+    batch: int,
+    threads: int,
+    reference: bool,
+    overrides: list[str],
+    warmup: int = 2,
+    weights: str = "",
 ) -> dict:
     """Episodes per second of ``agent`` (or its 6a83043 reference) training on fao-synth, and peak RSS."""
+    from soonav.training.checkpoint import load_checkpoint
     from soonav.training.trainer import Trainer, make_optimizer
 
     cfg = apply_overrides(
@@ -44,6 +52,8 @@ def measure(
          *overrides],
     )  # fmt: skip
     trainer = Trainer(cfg)
+    if weights:  # a trained model walks the long episodes real training does; a fresh one stops early
+        trainer.agent.load_state_dict(load_checkpoint(weights)["model"])
     if reference:
         sys.path.insert(0, str(REFERENCE))
         import reference as ref  # noqa: PLC0415
@@ -72,8 +82,23 @@ def measure(
 
 def run_one(agent: str, reference: bool, args: argparse.Namespace) -> dict:
     """:func:`measure` in a fresh process (a clean peak RSS)."""
-    cmd = [sys.executable, __file__, "--one", agent, "--iterations", str(args.iterations), "--batch", str(args.batch),
-           "--threads", str(args.threads), "--set", *args.overrides] + (["--reference"] if reference else [])  # fmt: skip
+    cmd = [
+        sys.executable,
+        __file__,
+        "--one",
+        agent,
+        "--iterations",
+        str(args.iterations),
+        "--batch",
+        str(args.batch),
+        "--threads",
+        str(args.threads),
+        "--weights",
+        args.weights,
+        "--set",
+        *args.overrides,
+    ]
+    cmd += ["--reference"] if reference else []  # fmt: skip
     out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
     return json.loads(out)
 
@@ -86,12 +111,17 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--repeats", type=int, default=2, help="alternating runs of each implementation")
     parser.add_argument("--set", nargs="*", default=[], dest="overrides", help="config overrides for both")
+    parser.add_argument(
+        "--weights", default="", help="a trained run's checkpoint (e.g. RUN/checkpoints/best.pt) for both: episodes as "
+        "long as in real training (a fresh model's first iterations end early and time too fast)",
+    )  # fmt: skip
     parser.add_argument("--one", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--reference", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         torch.manual_seed(0)
-        print(json.dumps(measure(args.one, args.iterations, args.batch, args.threads, args.reference, args.overrides)))
+        print(json.dumps(measure(args.one, args.iterations, args.batch, args.threads, args.reference, args.overrides,
+                                 weights=args.weights)))  # fmt: skip
         return
     print(f"{'agent':18s} {'episodes/s':>10s} {'6a83043':>10s} {'ratio':>6s} {'peak RSS':>9s} {'(ref)':>7s}")
     for agent in args.agents:

@@ -91,8 +91,8 @@ class Budget:
 BUDGETS = {
     "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
     # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 16.5 min on 2 idle cores
-    # at c59ec73: trained agents walk longer episodes than benchmarks/train.py's first iterations (GBE about 13 against
-    # 25.6 episodes/s), and the unseen splits are 152 objects now. Issue 15's target is 10 minutes.
+    # at c59ec73: GBE trains at about 13 episodes/s (benchmarks/train.py --weights measures that regime) and the
+    # unseen splits are 152 objects now. Issue 15's target is 10 minutes.
     "short": Budget(
         "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=17
     ),
