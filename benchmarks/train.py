@@ -11,6 +11,7 @@ Python loops in the graph memory), loaded with the same weights; the two are tim
 alternating runs on the same machine, and the ratio is of their medians.
 
     .venv/bin/python benchmarks/train.py [--agents gbe rcm ...] [--iterations 10] [--batch 16] [--threads 1] [--repeats 2]
+        [--weights RUN/checkpoints/best.pt]   # a trained model: the long episodes of real training
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def run_one(agent: str, reference: bool, args: argparse.Namespace) -> dict:
         "--set",
         *args.overrides,
     ]
-    cmd += ["--reference"] if reference else []  # fmt: skip
+    cmd += ["--reference"] if reference else []
     out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1]
     return json.loads(out)
 

@@ -7,8 +7,8 @@ import pytest
 import torch
 from test_training_fixtures import write_tiny_benchmark
 
-from soonav.agents import AGENTS, channel_words, learns, make_agent
-from soonav.agents.base import map_targets
+from soonav.agents import AGENTS, channel_words, make_agent
+from soonav.agents.base import LearnedAgent, map_targets
 from soonav.agents.encoders import word_grounding
 from soonav.agents.losses import IGNORE
 from soonav.agents.text import Vocab, build_vocab
@@ -19,7 +19,7 @@ from soonav.env import EnvConfig, SoonEnv
 from soonav.env.teachers import exploration_teacher
 from soonav.features import ZeroFeatures
 
-LEARNED = [n for n in AGENTS if learns(n) and n != "speaker"]  # the learned navigators (a speaker describes)
+LEARNED = [n for n in AGENTS if issubclass(AGENTS[n], LearnedAgent)]  # the learned navigators (a speaker describes)
 
 
 @pytest.fixture(scope="module")

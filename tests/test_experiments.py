@@ -87,11 +87,8 @@ def test_recipes_cover_the_papers_tables():
         "r2r",
         "speaker-follower",
     ):  # Speaker-Follower rows are the method: with its speaker's items
-        assert (
-            get_recipe(recipe)
-            .variants[[v.label for v in get_recipe(recipe).variants].index("Speaker-Follower")]
-            .augment
-        )
+        row = next(v for v in get_recipe(recipe).variants if v.label == "Speaker-Follower")
+        assert row.augment is not None
     assert [v.overrides for v in get_recipe("granularity").variants][0] == ("agent.granularity=name",)
     assert len({v.overrides for v in get_recipe("modalities").variants}) == 4
     with pytest.raises(Exception, match="unknown recipe"):

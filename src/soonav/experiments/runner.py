@@ -125,7 +125,6 @@ def run_digest(config: dict, bench_dir: Path) -> str:
 TRAINING_COST = {
     "random": 0.02,  # the random agent and the explorer: the final evaluation only
     "explorer": 0.15,
-    "speaker": 0.8,  # Speaker-Follower's speaker (its own stage: it trains before the follower)
     "speaker_follower": 1.0,
     "auxrn": 1.15,
     "rcm": 1.24,
@@ -338,7 +337,7 @@ def run_recipe(
     # what unblocks others first, then the runs longest first (several workers: the order that ends first)
     first = [t for t in pending if t.result is None]
     rows = [t for t in pending if t.result is not None]
-    rows = [rows[i] for i in training_order([t.config.agent_name for t in rows if t.config], jobs)]
+    rows = [rows[i] for i in training_order([jobs_list[t.result][0].agent for t in rows], jobs)]
     order = first + rows
     started = time.perf_counter()
 
