@@ -109,6 +109,34 @@ def test_cells_and_tables():
     ]
 
 
+def test_benchmark_paper_rows_trains_what_the_demo_trains(monkeypatch):
+    from soonav.experiments import command
+
+    class Resolved(Exception):
+        pass
+
+    def resolve(recipe, *args, **kwargs):  # the recipe the benchmark goes on with, before any data is touched
+        raise Resolved([v.label for v in recipe.variants])
+
+    monkeypatch.setattr(command, "resolve_data", resolve)
+    for args, rows in ((["--paper-rows"], DEMO.variants), ([], TABLE3.variants)):
+        with pytest.raises(Resolved) as got:
+            main(["benchmark", "table3", "--budget", "tiny", *args])
+        assert got.value.args[0] == [v.label for v in rows]
+
+
+def test_the_speaker_stage_trains_its_own_iterations(tmp_path):
+    from soonav.experiments.recipes import BUDGETS, Variant
+    from soonav.experiments.runner import run_config
+
+    short = BUDGETS["short"]
+    follower = run_config(Variant("SF", "speaker_follower"), 0, tmp_path, tmp_path, short, [])
+    speaker = run_config(Variant("speaker", "speaker"), 0, tmp_path, tmp_path, short, [])
+    assert follower.train.iterations == 300 and speaker.train.iterations == short.speaker_iterations == 900
+    tiny = BUDGETS["tiny"]  # no speaker budget of its own: the row's
+    assert run_config(Variant("speaker", "speaker"), 0, tmp_path, tmp_path, tiny, []).train.iterations == 4
+
+
 def test_overrides_may_follow_options(cache, capsys):
     # the override reaches the run config (and a bad value is a one-line error naming the key)
     args = ["benchmark", "table3", "--budget", "tiny", "--out", str(cache / "o"), "agent.hidden=abc"]

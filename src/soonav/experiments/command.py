@@ -36,6 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument(
         "--runs", default=None, help="where runs live (default <out>/runs); share it across recipes to re-use runs"
     )
+    b.add_argument(
+        "--paper-rows",
+        dest="paper_rows_only",
+        action="store_true",
+        help="leave out the rows beyond the paper (the graph transformer), as soonav demo does",
+    )
     b.set_defaults(func=run_benchmark, outputs={"out": True, "runs": True})
 
     d = sub.add_parser("demo", help="the main job: GBE and the baselines on generated houses, Table 3")

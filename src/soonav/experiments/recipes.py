@@ -74,13 +74,18 @@ class Budget:
     eval_every: int
     eval_max_episodes: int
     minutes: float  # what the whole table3 recipe takes on 2 cores, told up front
+    #: Speaker-Follower's speaker stage (None: ``iterations``). A speaker trained as long as its follower is
+    #: weakly grounded at ``short``: on fao-synth its validation NLL per word falls 1.07 (300) -> 0.87 (600), and at
+    #: 300 iterations it writes 260-624 distinct descriptions for 4,000 paths.
+    speaker_iterations: int | None = None
 
-    def overrides(self) -> tuple[str, ...]:
-        """Trainer overrides for this budget."""
+    def overrides(self, speaker: bool = False) -> tuple[str, ...]:
+        """Trainer overrides for this budget (``speaker``: for the speaker stage, its own iterations)."""
+        iterations = self.speaker_iterations if speaker and self.speaker_iterations else self.iterations
         return (
             "train.optimizer=adam",
             "train.lr=1e-3",
-            f"train.iterations={self.iterations}",
+            f"train.iterations={iterations}",
             f"train.batch_size={self.batch_size}",
             f"train.eval_every={self.eval_every}",
             f"train.eval_max_episodes={self.eval_max_episodes}",
@@ -94,8 +99,9 @@ BUDGETS = {
     # at c59ec73: GBE trains at about 13 episodes/s (benchmarks/train.py --weights measures that regime) and the
     # unseen splits are 152 objects now. Issue 15's target is 10 minutes.
     "short": Budget(
-        "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=17
-    ),
+        "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=17,
+        speaker_iterations=900,
+    ),  # fmt: skip
     # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split (GBE: about 3 h a run on 2 cores)
     "full": Budget("full", "default", iterations=6500, batch_size=16, eval_every=500, eval_max_episodes=0, minutes=600),
 }

@@ -93,7 +93,7 @@ def run_config(
     """
     config = RunConfig(agent_name=variant.agent, data=str(bench_dir))
     items = [
-        *budget.overrides(),
+        *budget.overrides(speaker=variant.agent == "speaker"),  # the speaker stage trains its own iterations
         f"train.seed={seed}",
         *variant.overrides,
         *overrides,
@@ -262,8 +262,9 @@ def _augment_job(speaker_dir: str, bench_dir: str, paths: int, seed: int, out: s
     return time.perf_counter() - t0
 
 
-#: The speaker stage's own settings (after the recipe's overrides): its navigation scores are zeros, so its
-#: final evaluation only logs the validation NLL, on a few hundred episodes per split (not every episode).
+#: The speaker stage's own settings (after the recipe's overrides; its iterations are ``Budget.speaker_iterations``):
+#: its navigation scores are zeros, so its final evaluation only logs the validation NLL, on a few hundred episodes
+#: per split (not every episode).
 SPEAKER_STAGE = ("train.final_eval_max_episodes=400",)
 
 
