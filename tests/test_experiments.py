@@ -80,8 +80,12 @@ def test_the_demo_leaves_the_rows_beyond_the_paper_out():
 
 def test_recipes_cover_the_papers_tables():
     assert set(RECIPES) == {
-        "table3", "modalities", "granularity", "r2r", "gbe-ablation", "speaker-follower", "graph-transformer-ablation"
+        "table3", "modalities", "granularity", "r2r", "gbe-ablation", "speaker-follower", "ge-teacher",
+        "graph-transformer-ablation",
     }  # fmt: skip
+    ge = get_recipe("ge-teacher")  # GBE's two GE teachers and none: the rows other recipes share, plus one
+    assert [v.agent for v in ge.variants] == ["gbe_no_ge", "gbe", "gbe"] and ge.variants[1].overrides == ()
+    assert ge.variants[2].overrides == ("agent.ge_teacher=shortest_route",)
     for recipe in (
         "table3",
         "r2r",

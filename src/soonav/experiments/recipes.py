@@ -222,6 +222,24 @@ SPEAKER_FOLLOWER = Recipe(
     findings=(("Speaker-Follower", "Follower (no augmentation)"),),
 )
 
+GE_TEACHER = Recipe(
+    name="ge-teacher",
+    title="Why GBE's graph exploration (GE) does not help here: GE labels from the paper's nearest frontier or the"
+    " shortest route, and no GE (SR / SPL / SFPL / TL)",
+    variants=(
+        Variant("GBE w/o GE", "gbe_no_ge"),
+        Variant("GBE (GE: nearest frontier, the paper's)", "gbe"),
+        Variant("GBE (GE: shortest route)", "gbe", ("agent.ge_teacher=shortest_route",)),
+    ),
+    splits=("val_unseen_house", "test"),
+    metrics=("SR", "SPL", "SFPL", "TL"),
+    findings=(
+        ("GBE (GE: nearest frontier, the paper's)", "GBE w/o GE"),
+        ("GBE (GE: shortest route)", "GBE w/o GE"),
+        ("GBE (GE: shortest route)", "GBE (GE: nearest frontier, the paper's)"),
+    ),
+)
+
 GRAPH_TRANSFORMER_ABLATION = Recipe(
     name="graph-transformer-ablation",
     title="Graph transformer (beyond the paper) beside GBE, without its global branch, without the pretrained language"
@@ -245,7 +263,9 @@ GRAPH_TRANSFORMER_ABLATION = Recipe(
 
 RECIPES = {
     r.name: r
-    for r in (TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION, SPEAKER_FOLLOWER, GRAPH_TRANSFORMER_ABLATION)
+    for r in (
+        TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION, SPEAKER_FOLLOWER, GE_TEACHER, GRAPH_TRANSFORMER_ABLATION
+    )
 }
 
 
