@@ -321,6 +321,8 @@ def test_speaker_follower_rows_train_their_speaker_and_its_items_first(cache, ca
     assert augment["Follower (no augmentation)"] == ""
     items = read_fao(augment["Speaker-Follower"])
     assert len(items) == 80 and all(it.instr_id.startswith("aug-") for it in items)  # 10 per tiny train item
+    told = Path(augment["Speaker-Follower"]).with_suffix(".log").read_text()  # the speaker's grounding, kept
+    assert "speaker on val_unseen_house: NLL per word" in told and "wrote 80 speaker-described items" in told
     speaker = Path(augment["Speaker-Follower"]).parent
     assert speaker.name.startswith("speaker-") and (speaker / "DONE").exists()
     speaker_config = json.loads((speaker / "config.json").read_text())["train"]

@@ -20,7 +20,7 @@ from soonav.config import RunConfig, apply_overrides, from_dict, to_dict
 from soonav.data import Benchmark, resolve_benchmark
 from soonav.errors import SoonavError
 from soonav.experiments.recipes import Budget, Recipe, Variant
-from soonav.io import read_json
+from soonav.io import read_json, write_text
 from soonav.training.trainer import selection_split
 
 
@@ -254,11 +254,14 @@ class Task:
 
 
 def _augment_job(speaker_dir: str, bench_dir: str, paths: int, seed: int, out: str) -> float:
-    """Write a speaker run's augmented items (in a worker process for ``--jobs``); returns its seconds."""
+    """Write a speaker run's augmented items (in a worker process for ``--jobs``) and, beside them in
+    ``<out>.log``, what ``soonav data augment`` prints (the speaker's validation NLL); returns its seconds."""
     from soonav.training.augmentation import write_augmentation
 
     t0 = time.perf_counter()
-    write_augmentation(speaker_dir, Benchmark.open(bench_dir), paths, out, seed, log=lambda _: None)
+    lines: list[str] = []
+    write_augmentation(speaker_dir, Benchmark.open(bench_dir), paths, out, seed, log=lines.append)
+    write_text(Path(out).with_suffix(".log"), "".join(f"{line}\n" for line in lines))
     return time.perf_counter() - t0
 
 
