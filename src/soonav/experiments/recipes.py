@@ -75,8 +75,9 @@ class Budget:
     eval_max_episodes: int
     minutes: float  # what the whole table3 recipe takes on 2 cores, told up front
     #: Speaker-Follower's speaker stage (None: ``iterations``). A speaker trained as long as its follower is
-    #: weakly grounded at ``short``: on fao-synth its validation NLL per word falls 1.07 (300) -> 0.87 (600), and at
-    #: 300 iterations it writes 260-624 distinct descriptions for 4,000 paths.
+    #: weakly grounded at ``short``: on fao-synth's val_unseen_house (3 seeds) its per-word NLL of the true
+    #: descriptions is 1.11-1.21 at 300 iterations against 0.93-0.94 at 900 (other items' 1.25-1.45 and
+    #: 1.42-1.56), and it writes 260-624 distinct descriptions for 4,000 paths against 771-1,006.
     speaker_iterations: int | None = None
 
     def overrides(self, speaker: bool = False) -> tuple[str, ...]:
@@ -96,10 +97,11 @@ class Budget:
 BUDGETS = {
     "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
     # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 16.5 min on 2 idle cores
-    # at c59ec73: GBE trains at about 13 episodes/s (benchmarks/train.py --weights measures that regime) and the
-    # unseen splits are 152 objects now. Issue 15's target is 10 minutes.
+    # at c59ec73 with a 300-iteration speaker: GBE trains at about 13 episodes/s (benchmarks/train.py --weights
+    # measures that regime) and the unseen splits are 152 objects now. The 900-iteration speaker takes 5.8-5.9 min
+    # against 2.4 (measured per run at 17e8237; the demo not re-timed end to end). Issue 15's target is 10 minutes.
     "short": Budget(
-        "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=17,
+        "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=19,
         speaker_iterations=900,
     ),  # fmt: skip
     # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split (GBE: about 3 h a run on 2 cores)
