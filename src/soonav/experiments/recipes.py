@@ -101,9 +101,15 @@ BUDGETS = {
     # measures that regime) and the unseen splits are 152 objects now. The 900-iteration speaker takes 5.8-5.9 min
     # against 2.4 (measured per run at 17e8237; the demo not re-timed end to end). Issue 15's target is 10 minutes.
     "short": Budget(
-        "short", "default", iterations=300, batch_size=16, eval_every=150, eval_max_episodes=120, minutes=19,
+        "short",
+        "default",
+        iterations=300,
+        batch_size=16,
+        eval_every=150,
+        eval_max_episodes=120,
+        minutes=19,
         speaker_iterations=900,
-    ),  # fmt: skip
+    ),
     # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split (GBE: about 3 h a run on 2 cores)
     "full": Budget("full", "default", iterations=6500, batch_size=16, eval_every=500, eval_max_episodes=0, minutes=600),
 }
@@ -266,7 +272,14 @@ GRAPH_TRANSFORMER_ABLATION = Recipe(
 RECIPES = {
     r.name: r
     for r in (
-        TABLE3, MODALITIES, GRANULARITY, R2R, GBE_ABLATION, SPEAKER_FOLLOWER, GE_TEACHER, GRAPH_TRANSFORMER_ABLATION
+        TABLE3,
+        MODALITIES,
+        GRANULARITY,
+        R2R,
+        GBE_ABLATION,
+        SPEAKER_FOLLOWER,
+        GE_TEACHER,
+        GRAPH_TRANSFORMER_ABLATION,
     )
 }
 
