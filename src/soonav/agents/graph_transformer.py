@@ -172,7 +172,10 @@ class GraphTransformer(LearnedAgent):
 
     name = "graph_transformer"
     defaults = {"il": 1.0, "rl": 0.0, "ge": 1.0, "loc": 1.0, "aux": 0.0, "stop": 1.0}
-    replays = False  # every step runs with gradients (the transformer over a growing graph)
+    #: Every step runs with gradients. A batched replay (GBE's: act without gradients, then one pass over all
+    #: ``T * B`` decisions) measured 0.84x the per-step rollout's episodes/s and twice its peak memory here
+    #: (fao-synth, batch 16, one thread): every step's graph is padded to the last step's size.
+    replays = False
 
     def __init__(
         self,
