@@ -12,7 +12,7 @@ from soonav.agents.base import LearnedAgent, map_targets
 from soonav.agents.encoders import word_grounding
 from soonav.agents.losses import IGNORE
 from soonav.agents.text import Vocab, build_vocab
-from soonav.config import AgentConfig, ConfigError, FeatureConfig, RunConfig, from_dict, to_dict
+from soonav.config import AgentConfig, ConfigError, FeatureConfig, RunConfig, from_dict, to_dict, validate
 from soonav.data import Benchmark
 from soonav.datasets.episode import Episode, Target
 from soonav.env import EnvConfig, SoonEnv
@@ -199,3 +199,46 @@ def test_ge_teacher_targets_in_gbe_action_space() -> None:
     allowed = (out.logits.detach() > -1e8).numpy()
     assert map_targets(exploration_teacher(env), out.action_nodes, allowed).tolist() == [5]  # v4: slot 4, action 5
     assert map_targets(np.array([1]), out.action_nodes, allowed).tolist() == [IGNORE]  # visited: not an action
+
+
+def test_feature_dropout_drops_the_same_channels_through_the_episode(setup) -> None:
+    """``agent.feature_dropout``: in training every episode keeps its own channels (the fused encoder and the
+    dense views agree on them); evaluation and ``p = 0`` see the features as they are."""
+    _, _, env, episodes, _ = setup
+    agent = _agent("gbe", setup, feature_dropout=0.5)
+    batch = episodes[:4]
+    agent.eval()
+    agent.reset(batch)
+    assert agent.channel_mask is None
+    obs = env.reset(batch)
+    plain_views, plain_cands = agent.encode(obs)
+    agent.train()
+    torch.manual_seed(3)
+    agent.reset(batch)
+    mask = agent.channel_mask
+    assert mask is not None and mask.shape == (4, agent.feature_dim)
+    assert set(np.unique(mask)) == {0.0, 2.0} and not (mask == mask[0]).all()  # per episode, scaled by 1 / (1 - p)
+    views, cands = agent.encode(obs)
+    dense_pano, dense_cands = agent.visual(obs)
+    assert torch.allclose(views, agent.views.proj[0](dense_pano).tanh(), atol=1e-5)
+    assert torch.allclose(cands, agent.cands.proj[0](dense_cands).tanh(), atol=1e-5)  # dropout 0 in _agent
+    assert not torch.allclose(views, plain_views, atol=1e-3)
+    # every channel dropped: the views are those of an agent that sees nothing
+    agent.channel_mask = np.zeros_like(mask)
+    blind = _agent("gbe", setup, use_vision=False)
+    blind.load_state_dict(agent.state_dict())
+    blind.reset(batch)
+    assert torch.allclose(agent.encode(obs)[0], blind.encode(obs)[0], atol=1e-6)
+    with pytest.raises(ConfigError, match="feature_dropout"):
+        validate(RunConfig(agent=AgentConfig(feature_dropout=1.0)))
+    assert plain_cands.shape == cands.shape
+
+
+@pytest.mark.parametrize("name", LEARNED)
+def test_every_learned_agent_trains_with_feature_dropout(name, setup) -> None:
+    _, _, env, episodes, _ = setup
+    agent = _agent(name, setup, feature_dropout=0.3)
+    loss, _ = _loss(agent, env, episodes[:4])
+    assert np.isfinite(loss.item())
+    loss.backward()
+    assert agent.channel_mask is not None

@@ -306,3 +306,28 @@ def test_predict_random_takes_a_seed(bench_dir: Path, tmp_path: Path) -> None:
         assert main(argv) == 0
     assert outs["a"].read_bytes() == outs["b"].read_bytes()  # same seed, same file
     assert outs["a"].read_bytes() != outs["c"].read_bytes()
+
+
+def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path, tmp_path: Path) -> None:
+    """``benchmarks/checkpoints.py`` scores a kept model as the run's final evaluation did, and a model
+    against itself differs by exactly zero (not separated)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import checkpoints  # noqa: PLC0415
+
+    from soonav.evaluation.intervals import paired_difference_ci
+    from soonav.training.run import Run
+
+    out = tmp_path / "run"
+    final = Trainer(_config(bench_dir, out, "gbe", "train.iterations=4", "train.eval_every=2")).fit()
+    best = out / "checkpoints" / "best.pt"
+    rows = checkpoints.score(Run.open(out), [best, out / "checkpoints" / "last.pt"], "val_unseen_house", 0)
+    table = final["splits"]["val_unseen_house"]
+    assert rows[0]["episodes"] == table["count"]
+    assert abs(rows[0]["SR"]["mean"] - 100 * table["SR"]) < 1e-9
+    assert abs(rows[0]["SPL"]["mean"] - 100 * table["SPL"]) < 1e-9
+    assert abs(rows[0]["TL"] - table["TL"]) < 1e-9
+    assert rows[0]["SR"]["ci95"][0] <= rows[0]["SR"]["mean"] <= rows[0]["SR"]["ci95"][1]
+    same = paired_difference_ci(rows[0]["values"]["SR"], rows[0]["values"]["SR"])
+    assert same["difference"] == 0.0 and not same["separated"]

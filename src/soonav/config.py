@@ -42,6 +42,10 @@ class AgentConfig:
     embed: int = 50
     glove: bool = False
     dropout: float = 0.1
+    #: Environment dropout (after EnvDrop, Tan et al. 2019; ours, off in every table unless named): in training,
+    #: each episode drops each view-feature channel with this probability, the same channels in every view and
+    #: step of the episode (the rest scaled by 1 / (1 - p)), so the agent cannot lean on one house's exact features.
+    feature_dropout: float = 0.0
     max_words: int = 80
     granularity: str = "full"  # name | name_attr_rel | region | full
     use_vision: bool = True
@@ -309,6 +313,8 @@ def validate(config: Any) -> None:
         _at_least("agent.graph_layers", a.graph_layers, 1)
         if not (math.isfinite(a.dropout) and 0.0 <= a.dropout < 1.0):
             raise ConfigError(f"agent.dropout must be in [0, 1), not {a.dropout}")
+        if not (math.isfinite(a.feature_dropout) and 0.0 <= a.feature_dropout < 1.0):
+            raise ConfigError(f"agent.feature_dropout must be in [0, 1), not {a.feature_dropout}")
         if not (math.isfinite(a.random_stop) and 0.0 <= a.random_stop <= 1.0):
             raise ConfigError(f"agent.random_stop must be in [0, 1], not {a.random_stop}")
         if not (math.isfinite(a.explore_stop_area) and 0.0 < a.explore_stop_area <= 1.0):

@@ -384,6 +384,7 @@ class LearnedAgent(Agent):
         self.views = ViewEncoder(self.view_dim, h, config.dropout)
         self.loc = LocalisationHead(h)
         self.ctx = self.ctx_mask = self.summary = self.relevance = None
+        self.channel_mask: np.ndarray | None = None
         self.build(h)
 
     def build(self, h: int) -> None:
@@ -391,6 +392,7 @@ class LearnedAgent(Agent):
 
     def reset(self, episodes: list[Episode]) -> None:
         super().reset(episodes)
+        self.draw_channel_mask(len(episodes))
         texts = [instruction_text(ep, self.config.granularity) for ep in episodes]
         tokens = torch.from_numpy(self.vocab.batch(texts, self.config.max_words)).to(self.device)
         with torch.enable_grad() if self.trace is not None else nullcontext():  # the replay needs its gradients
@@ -402,6 +404,22 @@ class LearnedAgent(Agent):
                 ctx, summary = ctx * 0.0, summary * 0.0
                 relevance = relevance * 0.0 if relevance is not None else None
         self.ctx, self.ctx_mask, self.summary, self.relevance = ctx, mask, summary, relevance
+
+    def draw_channel_mask(self, batch: int) -> None:
+        """``agent.feature_dropout``: each episode's kept feature channels ``[B, D]`` (scaled by ``1 / (1 - p)``) in
+        training, None otherwise; fixed until the next reset, so a rollout and its replay see the same views."""
+        p = self.config.feature_dropout
+        self.channel_mask = None
+        if self.training and p > 0:
+            keep = torch.empty(batch, self.feature_dim).bernoulli_(1.0 - p).div_(1.0 - p)
+            self.channel_mask = keep.numpy().astype(np.float32)
+
+    def masked_features(self, features: np.ndarray) -> np.ndarray:
+        """``features [B, ..., D]`` with this episode's :meth:`draw_channel_mask` applied (unchanged without one)."""
+        if self.channel_mask is None:
+            return features
+        mask = self.channel_mask.reshape(len(features), *([1] * (features.ndim - 2)), features.shape[-1])
+        return features * mask
 
     # --- fast paths: sparse fused encoding, recorded dropout, batched replay -----------------
     def drop(self, x: torch.Tensor, name: str) -> torch.Tensor:
@@ -450,8 +468,11 @@ class LearnedAgent(Agent):
         (rows ``36 (t B + b) + view``) and candidate views ``[n, K]`` (-1 padding) with angles ``[n, K, 4]``."""
         if not self.config.use_vision:
             sparse = (sparse[0][:0], sparse[1][:0], sparse[2][:0])
-        cand_rows = np.where(cand_view >= 0, np.arange(n)[:, None] * 36 + cand_view, -1).reshape(-1)
         batch = len(self.episodes)
+        if self.channel_mask is not None:  # agent.feature_dropout: row 36 (t B + b) + view belongs to episode b
+            row, col, val = sparse
+            sparse = (row, col, (val * self.channel_mask[(row // 36) % batch, col]).astype(np.float32))
+        cand_rows = np.where(cand_view >= 0, np.arange(n)[:, None] * 36 + cand_view, -1).reshape(-1)
         return fused_encode(
             self.views.proj[0], self.cands.proj[0], sparse, n * 36, cand_rows, angle4.reshape(-1, 4),
             self.grounding, self.relevance, (np.arange(n * 36) // 36) % batch,
@@ -480,8 +501,11 @@ class LearnedAgent(Agent):
         """The panorama ``[B, 36, V]`` and candidate features ``[B, K, V + A]`` as tensors (vision ablation
         applied; ``V = view_dim``: the features, then their grounding in the words when on)."""
         d = self.feature_dim
-        pano = torch.from_numpy(obs.pano).to(self.device)
-        cands = torch.from_numpy(obs.cand_feature).to(self.device)
+        pano = torch.from_numpy(self.masked_features(obs.pano)).to(self.device)
+        feature = obs.cand_feature
+        if self.channel_mask is not None:
+            feature = np.concatenate([self.masked_features(feature[..., :d]), feature[..., d:]], axis=2)
+        cands = torch.from_numpy(feature).to(self.device)
         if not self.config.use_vision:
             pano = pano * 0.0
             cands = torch.cat([cands[..., :d] * 0.0, cands[..., d:]], dim=2)

@@ -230,6 +230,7 @@ class GraphTransformer(LearnedAgent):
             super().reset(episodes)  # the LSTM over learned embeddings, the learned word grounding
         else:
             self.episodes = list(episodes)
+            self.draw_channel_mask(len(episodes))
             texts = [instruction_text(ep, self.config.granularity) for ep in episodes]
             tokens = self.text.tokens(texts)
             width = max(len(t) for t in tokens)
@@ -272,8 +273,9 @@ class GraphTransformer(LearnedAgent):
                 self.table = self.name_proj(self.names)  # [D, H]: each channel's name in the model's space
             table = self.table
             d = self.feature_dim
-            pano = torch.from_numpy(obs.pano).to(self.device)
-            feats = torch.from_numpy(np.ascontiguousarray(obs.cand_feature[:, :, :d])).to(self.device)
+            pano = torch.from_numpy(self.masked_features(obs.pano)).to(self.device)
+            feats = self.masked_features(np.ascontiguousarray(obs.cand_feature[:, :, :d]))
+            feats = torch.from_numpy(feats).to(self.device)
             views = views + torch.tanh(pano @ table)
             cands = cands + torch.tanh(feats @ table)
         return views, cands

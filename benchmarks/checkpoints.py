@@ -1,0 +1,99 @@
+"""Does longer training hold up? Score checkpoints of one run on one split, with intervals and paired differences.
+
+A run keeps only ``best.pt`` and ``last.pt``; copies of ``last.pt`` taken while it trains (every
+``train.checkpoint_every`` iterations) give the checkpoints along the way. Each checkpoint is scored with
+the official metrics on the same episodes (``--episodes`` spread over the split, as the trainer's final
+evaluation spreads them); intervals are the reports' bootstrap over objects, and every checkpoint is
+compared with the first by a paired bootstrap (``separated``: its 95% interval excludes zero).
+
+    .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt... [--split val_unseen_house]
+        [--episodes 3550] [--out checkpoints.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from soonav.env import SoonEnv
+from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
+from soonav.evaluation.metrics import soon_score
+from soonav.experiments.report import EPISODE_FIELDS, object_key
+from soonav.io import write_json
+from soonav.training.checkpoint import load_checkpoint
+from soonav.training.run import Run, run_agent
+from soonav.training.trainer import spread
+
+METRICS = {m: EPISODE_FIELDS[m] for m in ("SR", "SPL")}
+
+
+def score(run: Run, checkpoints: list[Path], split: str, episodes: int) -> list[dict]:
+    """Per checkpoint: its iteration, SR and SPL (%) with 95% intervals, TL, and the per-object values."""
+    bench = run.benchmark()
+    features = run.features(bench)
+    agent = run.agent("last", features)
+    env = SoonEnv(bench.graphs, features, run.config.env)
+    chosen = spread(bench.episodes(split), episodes)
+    items = {it.instr_id: it for it in bench.items(split)}
+    out = []
+    for path in checkpoints:
+        state = load_checkpoint(path)
+        agent.load_state_dict(state["model"])
+        start = time.perf_counter()
+        trajectories = run_agent(agent, env, chosen, 64)
+        values: dict[str, dict[tuple, list[float]]] = {m: {} for m in METRICS}
+        lengths = []
+        for t in trajectories:
+            item = items[t.item_id]
+            s = soon_score(bench.graphs.get(item.scan), item, t)
+            lengths.append(float(s.trajectory_length))
+            for metric, field in METRICS.items():
+                values[metric].setdefault(object_key(item), []).append(100.0 * float(getattr(s, field)))
+        row = {"checkpoint": str(path), "iteration": int(state["step"]), "episodes": len(trajectories)}
+        for metric, by_object in values.items():
+            flat = [v for vs in by_object.values() for v in vs]
+            row[metric] = {"mean": sum(flat) / len(flat), "ci95": list(bootstrap_ci(by_object))}
+        row["TL"] = sum(lengths) / len(lengths)
+        row["values"] = values
+        print(
+            f"iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
+            f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  TL {row['TL']:6.1f} m  "
+            f"({time.perf_counter() - start:.0f} s)",
+            flush=True,
+        )
+        out.append(row)
+    return out
+
+
+def fmt(ci: list[float]) -> str:
+    return f"[{ci[0]:.1f}, {ci[1]:.1f}]"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path)
+    parser.add_argument("checkpoints", nargs="+", type=Path)
+    parser.add_argument("--split", default="val_unseen_house")
+    parser.add_argument("--episodes", type=int, default=0, help="episodes spread over the split (0: every one)")
+    parser.add_argument("--out", type=Path, default=None, help="write the rows and differences as JSON")
+    args = parser.parse_args()
+    rows = sorted(score(Run.open(args.run), args.checkpoints, args.split, args.episodes), key=lambda r: r["iteration"])
+    first = rows[0]
+    diffs = []
+    for row in rows[1:]:
+        for metric in METRICS:
+            d = paired_difference_ci(row["values"][metric], first["values"][metric])
+            diffs.append({"iteration": row["iteration"], "against": first["iteration"], "metric": metric, **d})
+            print(
+                f"{metric} at {row['iteration']} minus at {first['iteration']}: {d['difference']:+.1f} "
+                f"[{d['ci95'][0]:+.1f}, {d['ci95'][1]:+.1f}] ({'separated' if d['separated'] else 'not separated'})"
+            )
+    if args.out:
+        summary = [{k: v for k, v in r.items() if k != "values"} for r in rows]
+        write_json(args.out, {"run": str(args.run), "split": args.split, "checkpoints": summary, "differences": diffs})
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
