@@ -4,10 +4,10 @@ A run keeps only ``best.pt`` and ``last.pt``; copies of ``last.pt`` taken while 
 ``train.checkpoint_every`` iterations) give the checkpoints along the way. Each checkpoint is scored with
 the official metrics on the same episodes (``--episodes`` spread over the split, as the trainer's final
 evaluation spreads them); intervals are the reports' bootstrap over objects, and every checkpoint is
-compared with the first by a paired bootstrap (``separated``: its 95% interval excludes zero).
+compared with the first (or ``--against`` an iteration) by a paired bootstrap (``separated``: its 95% interval excludes zero).
 
     .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt... [--split val_unseen_house]
-        [--episodes 3550] [--out checkpoints.json]
+        [--episodes 3550] [--against ITERATION] [--out checkpoints.json]
 """
 
 from __future__ import annotations
@@ -76,12 +76,17 @@ def main() -> None:
     parser.add_argument("checkpoints", nargs="+", type=Path)
     parser.add_argument("--split", default="val_unseen_house")
     parser.add_argument("--episodes", type=int, default=0, help="episodes spread over the split (0: every one)")
+    parser.add_argument(
+        "--against", type=int, default=None, help="compare with this iteration's checkpoint (the first)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the rows and differences as JSON")
     args = parser.parse_args()
     rows = sorted(score(Run.open(args.run), args.checkpoints, args.split, args.episodes), key=lambda r: r["iteration"])
-    first = rows[0]
+    first = rows[0] if args.against is None else next((r for r in rows if r["iteration"] == args.against), None)
+    if first is None:
+        parser.error(f"no checkpoint of iteration {args.against} among {[r['iteration'] for r in rows]}")
     diffs = []
-    for row in rows[1:]:
+    for row in (r for r in rows if r is not first):
         for metric in METRICS:
             d = paired_difference_ci(row["values"][metric], first["values"][metric])
             diffs.append({"iteration": row["iteration"], "against": first["iteration"], "metric": metric, **d})
