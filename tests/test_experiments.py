@@ -334,3 +334,17 @@ def test_speaker_follower_rows_train_their_speaker_and_its_items_first(cache, ca
     assert main(args) == 0
     text = capsys.readouterr().out
     assert text.count("re-used the finished run") == 2 and "finished" not in text.replace("the finished run", "")
+
+
+def test_a_later_option_at_its_neutral_value_keeps_every_run_name(tmp_path) -> None:
+    """Adding ``agent.feature_dropout`` (0 = training as before it existed) must not rename finished runs:
+    a saved config without the key and the same config with it at 0 have one digest; at 0.3 another."""
+    from soonav.config import RunConfig, to_dict
+    from soonav.experiments.runner import run_digest
+
+    config = to_dict(RunConfig(agent_name="gbe", data=str(tmp_path)))
+    older = {**config, "agent": {k: v for k, v in config["agent"].items() if k != "feature_dropout"}}
+    assert config["agent"]["feature_dropout"] == 0.0
+    assert run_digest(config, tmp_path) == run_digest(older, tmp_path)
+    changed = {**config, "agent": {**config["agent"], "feature_dropout": 0.3}}
+    assert run_digest(changed, tmp_path) != run_digest(config, tmp_path)

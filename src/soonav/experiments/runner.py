@@ -105,15 +105,25 @@ def run_config(
     return config
 
 
+#: Options added after runs were named, at the value that trains as before they existed: left out of the
+#: digest at that value, so adding an option does not rename (and so retrain) every finished run.
+NEUTRAL_ADDITIONS = {("agent", "feature_dropout"): 0.0}
+
+
 def run_digest(config: dict, bench_dir: Path) -> str:
-    """The 8 hex digits naming a run: its config (``out`` and the progress display aside) and, on
-    generated data, the data's identity (runs on real data keep their names)."""
+    """The 8 hex digits naming a run: its config (``out`` and the progress display aside, and the
+    :data:`NEUTRAL_ADDITIONS` at their neutral value) and, on generated data, the data's identity (runs on
+    real data keep their names)."""
     blank = to_dict(RunConfig())
     identity: dict = {
         **config,
         "out": blank["out"],
         "train": {**config["train"], "progress": blank["train"]["progress"]},
     }
+    for (section, key), neutral in NEUTRAL_ADDITIONS.items():
+        part = identity.get(section)
+        if isinstance(part, dict) and part.get(key, neutral) == neutral:
+            identity[section] = {k: v for k, v in part.items() if k != key}
     data = data_identity(bench_dir)
     if data is not None:
         identity = {"config": identity, "data": data}
