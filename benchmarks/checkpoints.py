@@ -67,6 +67,7 @@ def score(run: Run, checkpoints: list[Path], split: str, episodes: int) -> list[
 
 
 def fmt(ci: list[float]) -> str:
+    """An interval as ``[lo, hi]`` with one decimal."""
     return f"[{ci[0]:.1f}, {ci[1]:.1f}]"
 
 

@@ -471,7 +471,7 @@ class LearnedAgent(Agent):
         batch = len(self.episodes)
         if self.channel_mask is not None:  # agent.feature_dropout: row 36 (t B + b) + view belongs to episode b
             row, col, val = sparse
-            sparse = (row, col, (val * self.channel_mask[(row // 36) % batch, col]).astype(np.float32))
+            sparse = (row, col, val * self.channel_mask[(row // 36) % batch, col])  # float32 both
         cand_rows = np.where(cand_view >= 0, np.arange(n)[:, None] * 36 + cand_view, -1).reshape(-1)
         return fused_encode(
             self.views.proj[0], self.cands.proj[0], sparse, n * 36, cand_rows, angle4.reshape(-1, 4),
