@@ -337,14 +337,19 @@ def test_speaker_follower_rows_train_their_speaker_and_its_items_first(cache, ca
 
 
 def test_a_later_option_at_its_neutral_value_keeps_every_run_name(tmp_path) -> None:
-    """Adding ``agent.feature_dropout`` (0 = training as before it existed) must not rename finished runs:
-    a saved config without the key and the same config with it at 0 have one digest; at 0.3 another."""
+    """Options added after runs were named (``agent.feature_dropout``, ``train.lr_schedule``, ...) must not
+    rename finished runs: a saved config without the key and the same config with it at its neutral value
+    have one digest; another value, another digest."""
     from soonav.config import RunConfig, to_dict
-    from soonav.experiments.runner import run_digest
+    from soonav.experiments.runner import NEUTRAL_ADDITIONS, run_digest
 
     config = to_dict(RunConfig(agent_name="gbe", data=str(tmp_path)))
-    older = {**config, "agent": {k: v for k, v in config["agent"].items() if k != "feature_dropout"}}
-    assert config["agent"]["feature_dropout"] == 0.0
-    assert run_digest(config, tmp_path) == run_digest(older, tmp_path)
-    changed = {**config, "agent": {**config["agent"], "feature_dropout": 0.3}}
-    assert run_digest(changed, tmp_path) != run_digest(config, tmp_path)
+    others = {("agent", "feature_dropout"): 0.3, ("train", "lr_schedule"): "cosine", ("train", "lr_warmup"): 100,
+              ("train", "keep_every"): 250}  # fmt: skip
+    assert set(others) == set(NEUTRAL_ADDITIONS)
+    for (section, key), neutral in NEUTRAL_ADDITIONS.items():
+        older = {**config, section: {k: v for k, v in config[section].items() if k != key}}
+        assert config[section][key] == neutral
+        assert run_digest(config, tmp_path) == run_digest(older, tmp_path), key
+        changed = {**config, section: {**config[section], key: others[section, key]}}
+        assert run_digest(changed, tmp_path) != run_digest(config, tmp_path), key

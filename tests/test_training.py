@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -77,6 +78,38 @@ def test_resume_equals_uninterrupted(agent: str, bench_dir: Path, tmp_path: Path
     a, b = (load_checkpoint(t.run_dir / "checkpoints" / "last.pt")["model"] for t in (whole, resumed))
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert whole.optimizer.state_dict()["state"].keys() == resumed.optimizer.state_dict()["state"].keys()
+
+
+def test_lr_schedule_warms_up_decays_keeps_snapshots_and_resumes(bench_dir: Path, tmp_path: Path) -> None:
+    """``train.lr_schedule=cosine`` with ``train.lr_warmup``: the logged learning rate follows the formula,
+    ``train.keep_every`` keeps ``iter_<N>.pt``, and a run interrupted mid-decay resumes to the same weights."""
+    common = ["train.eval_every=0", "train.checkpoint_every=3", "train.iterations=6", "train.lr_schedule=cosine",
+              "train.lr_warmup=2", "train.keep_every=2"]  # fmt: skip
+    whole = Trainer(_config(bench_dir, tmp_path / "whole", "gbe", *common))
+    whole.fit()
+    logged = [json.loads(x) for x in (tmp_path / "whole" / "train.log").read_text().splitlines()]
+    lrs = [r["lr"] for r in logged if "loss" in r]
+    cosine = [0.5 * (1 + math.cos(math.pi * k / 4)) for k in range(4)]
+    assert lrs == pytest.approx([1e-3 * f for f in [0.5, 1.0, *cosine]], rel=1e-9)
+    kept = sorted(p.name for p in (tmp_path / "whole" / "checkpoints").glob("iter_*.pt"))
+    assert kept == ["iter_2.pt", "iter_4.pt", "iter_6.pt"]
+    assert load_checkpoint(tmp_path / "whole" / "checkpoints" / "iter_4.pt")["step"] == 4
+    cut = Trainer(_config(bench_dir, tmp_path / "cut", "gbe", *common))  # killed after 3 of its 6 iterations
+    cut._write_run_files()
+    cut.agent.train()
+    for _ in range(3):
+        cut.train_step()
+    cut.save("last")
+    cut.lock.release()
+    resumed = Trainer(_config(bench_dir, tmp_path / "cut", "gbe", *common), resume=True)
+    assert resumed.step == 3
+    resumed.fit()
+    a, b = (load_checkpoint(t.run_dir / "checkpoints" / "last.pt")["model"] for t in (whole, resumed))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    constant = Trainer(_config(bench_dir, tmp_path / "constant", "rcm", "train.iterations=2", "train.eval_every=0"))
+    constant.fit()
+    logged = [json.loads(x) for x in (tmp_path / "constant" / "train.log").read_text().splitlines()]
+    assert [r["lr"] for r in logged if "loss" in r] == [1e-3, 1e-3]
 
 
 def test_sampler_epochs_cover_everything_and_resume() -> None:

@@ -115,6 +115,8 @@ class TrainConfig:
     batch_size: int = 16
     optimizer: str = "rmsprop"
     lr: float = 1e-4
+    lr_schedule: str = "constant"  # constant | cosine (from lr down to 0 at train.iterations) | linear (likewise)
+    lr_warmup: int = 0  # iterations of linear warm-up from 0 to lr before the schedule
     weight_decay: float = 0.0
     grad_clip: float = 40.0
     seed: int = 0
@@ -125,6 +127,7 @@ class TrainConfig:
     eval_batch_size: int = 64
     select_metric: str = "SPL"  # the run's model: best on the selection split (val_unseen_house) by this metric
     checkpoint_every: int = 500
+    keep_every: int = 0  # also keep checkpoints/iter_<N>.pt every this many iterations (0: last and best only)
     threads: int = 1  # torch intra-op threads (small models run fastest on 1); 0: torch's default
     device: str = "cpu"
     progress: bool = True
@@ -257,6 +260,7 @@ def _at_least(key: str, value: float, low: float, strict: bool = False) -> None:
 
 
 OPTIMIZERS = ("rmsprop", "adam", "adamw", "sgd")
+LR_SCHEDULES = ("constant", "cosine", "linear")
 DEVICE = re.compile(r"^(cpu|cuda(:\d+)?|mps)$")
 
 
@@ -290,9 +294,13 @@ def validate(config: Any) -> None:
         _at_least("train.weight_decay", t.weight_decay, 0.0)
         _at_least("train.grad_clip", t.grad_clip, 0.0)
         _at_least("train.seed", t.seed, 0)
-        for key in ("eval_every", "eval_max_episodes", "final_eval_max_episodes", "checkpoint_every", "threads"):
+        for key in (
+            "eval_every", "eval_max_episodes", "final_eval_max_episodes", "checkpoint_every", "keep_every",
+            "threads", "lr_warmup",
+        ):  # fmt: skip
             _at_least(f"train.{key}", getattr(t, key), 0)
         _choice("train.optimizer", t.optimizer, OPTIMIZERS)
+        _choice("train.lr_schedule", t.lr_schedule, LR_SCHEDULES)
         if not DEVICE.match(t.device):
             raise ConfigError(f"train.device must be cpu, cuda, cuda:N or mps, not '{t.device}'")
         _choice("train.select_metric", t.select_metric, ("SR", "SPL", "SFPL", "OSR", "det_SR"))

@@ -107,7 +107,12 @@ def run_config(
 
 #: Options added after runs were named, at the value that trains as before they existed: left out of the
 #: digest at that value, so adding an option does not rename (and so retrain) every finished run.
-NEUTRAL_ADDITIONS = {("agent", "feature_dropout"): 0.0}
+NEUTRAL_ADDITIONS = {
+    ("agent", "feature_dropout"): 0.0,
+    ("train", "lr_schedule"): "constant",
+    ("train", "lr_warmup"): 0,
+    ("train", "keep_every"): 0,
+}
 
 
 def run_digest(config: dict, bench_dir: Path) -> str:

@@ -57,6 +57,7 @@ RESUMABLE_KEYS = {
     "train.tensorboard",
     "train.eval_every",
     "train.checkpoint_every",
+    "train.keep_every",
     "train.eval_max_episodes",
     "train.final_eval_max_episodes",
     "train.eval_batch_size",
@@ -137,6 +138,23 @@ def make_optimizer(params: list[torch.nn.Parameter], config: RunConfig) -> torch
     if t.optimizer not in kinds:
         raise ConfigError(f"train.optimizer must be one of {', '.join(kinds)}, not '{t.optimizer}'")
     return kinds[t.optimizer](params, lr=t.lr, weight_decay=t.weight_decay)
+
+
+def lr_factor(step: int, config: RunConfig) -> float:
+    """The multiple of ``train.lr`` used by the update of 0-based iteration ``step``: linear warm-up over
+    ``train.lr_warmup`` iterations, then ``train.lr_schedule`` (constant, or cosine / linear decay to 0 at
+    ``train.iterations``). A function of the step alone, so a resumed run continues the same schedule (a
+    resume with more iterations stretches what is left of a decay)."""
+    t = config.train
+    if step < t.lr_warmup:
+        return (step + 1) / t.lr_warmup
+    if t.lr_schedule == "constant":
+        return 1.0
+    span = max(t.iterations - t.lr_warmup, 1)
+    progress = min((step - t.lr_warmup) / span, 1.0)
+    if t.lr_schedule == "cosine":
+        return 0.5 * (1.0 + math.cos(math.pi * progress))
+    return 1.0 - progress
 
 
 class Trainer:
@@ -267,6 +285,9 @@ class Trainer:
         episodes = [self.train_episodes[i] for i in distributed.shard(global_batch, self.dist)]
         loss, logs = self.model(self.env, episodes)
         if self.optimizer is not None:
+            logs["lr"] = t.lr * lr_factor(self.step, self.config)
+            for group in self.optimizer.param_groups:
+                group["lr"] = logs["lr"]
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if t.grad_clip > 0:
@@ -363,6 +384,8 @@ class Trainer:
                 self._evaluate_and_keep_best()
             if t.checkpoint_every > 0 and self.step % t.checkpoint_every == 0:
                 self.save("last")
+            if t.keep_every > 0 and self.step % t.keep_every == 0:
+                self.save(f"iter_{self.step}")
         bar.close()
         final = self.final_evaluation()
         if self.dist.main:
