@@ -185,3 +185,37 @@ def test_local_gcn_read_out_and_split_scorer_equal_the_dense_forms() -> None:
     ).squeeze(2)
     dense = dense.masked_fill(~torch.cat([torch.ones(3, 1, dtype=torch.bool), mask], 1), -1e9)
     assert torch.allclose(scorer(state, cands, mask), dense, atol=TOL)
+
+
+def test_compact_paths_equal_the_full_ones(setup) -> None:
+    """What only the acting agents' rows and the real candidates compute equals the full computation there:
+    the scorer over candidate entries, the GCN over selected nodes, the encoder over selected panoramas."""
+    torch.manual_seed(0)
+    gcn, scorer = GCN(8, 2), ActionScorer(8)
+    x = torch.randn(3, 6, 8)
+    mask = torch.tensor([[1, 1, 1, 1, 0, 0], [1, 1, 1, 1, 1, 1], [1, 0, 0, 0, 0, 0]], dtype=torch.bool)
+    x = x * mask[..., None]  # padding slots hold zero features, as the graph memory's do
+    adj = (torch.rand(3, 6, 6) > 0.5).float()
+    adj = normalised_adjacency(((adj + adj.transpose(1, 2)) > 0).float(), mask)
+    local = mask & (torch.rand(3, 6) > 0.4)
+    local[:, 0] = True
+    assert torch.allclose(gcn.local_mean(x, adj, local, mask), gcn.local_mean(x, adj, local), atol=TOL)
+    state, cands, stop = torch.randn(3, 8), torch.randn(3, 6, 8), torch.randn(3, 8)
+    rows, cols = mask.nonzero(as_tuple=True)
+    for here in (None, stop):
+        compact = scorer.entries(state, cands[rows, cols], rows, cols, 6, here)
+        assert torch.equal(compact <= -1e8, scorer(state, cands, mask, here) <= -1e8)
+        assert torch.allclose(compact, scorer(state, cands, mask, here), atol=TOL)
+    features, env, episodes, vocab = setup
+    agent = make_agent(
+        "gbe", AgentConfig(dropout=0.0), vocab, features.dim, env.config.angle_dim, channel_words(features)
+    )
+    agent.eval()
+    batch = episodes[:5]
+    obs = env.reset(batch)
+    agent.reset(batch)
+    with torch.no_grad():
+        views, cands_all = agent.encode(obs)
+        some = np.array([0, 2, 3])
+        views_some, cands_some = agent.encode(obs, some)
+    assert torch.allclose(views_some, views[some], atol=TOL) and torch.allclose(cands_some, cands_all[some], atol=TOL)

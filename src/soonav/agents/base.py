@@ -99,6 +99,18 @@ class NeedsModel(Exception):
     """A teacher-forced rollout run without the model met a label it cannot follow (rerun with the model)."""
 
 
+def select_panoramas(
+    sparse: tuple[np.ndarray, np.ndarray, np.ndarray], keep: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The nonzeros ``(row, channel, value)`` (rows ``36 p + view``, ascending) of the panoramas ``p`` that
+    ``keep [P]`` marks, renumbered in order: the kept panoramas become ``0, 1, ...``."""
+    row, col, val = sparse
+    chosen = keep[row // 36]
+    position = np.cumsum(keep) - 1
+    kept = row[chosen]
+    return position[kept // 36] * 36 + kept % 36, col[chosen], val[chosen]
+
+
 def stack_padded(arrays: list[np.ndarray], fill: float = 0) -> np.ndarray:
     """Stack per-step arrays ``[B, n_t, ...]`` (leading dims may grow) into ``[T, B, max n, ...]``."""
     shape = [max(a.shape[i] for a in arrays) for i in range(arrays[0].ndim)]
@@ -422,15 +434,17 @@ class LearnedAgent(Agent):
         return features * mask
 
     # --- fast paths: sparse fused encoding, recorded dropout, batched replay -----------------
-    def drop(self, x: torch.Tensor, name: str) -> torch.Tensor:
-        """Dropout (``agent.dropout``) whose mask a trace records for the replay."""
+    def drop(self, x: torch.Tensor, name: str, rows: np.ndarray | None = None) -> torch.Tensor:
+        """Dropout (``agent.dropout``) whose mask a trace records for the replay; ``x`` holds the batch rows
+        ``rows`` only when given (the mask is drawn and recorded for the whole batch all the same)."""
         p = self.config.dropout
         if not self.training or p <= 0:
             return x
-        mask = torch.empty_like(x).bernoulli_(1.0 - p).div_(1.0 - p)
+        shape = x.shape if rows is None else (len(self.episodes), *x.shape[1:])
+        mask = x.new_empty(shape).bernoulli_(1.0 - p).div_(1.0 - p)
         if self.trace is not None:
             self.trace.masks.setdefault(name, []).append(mask)
-        return x * mask
+        return x * (mask if rows is None else mask[torch.from_numpy(rows).to(mask.device)])
 
     def replay_mask(self, name: str, like: torch.Tensor) -> torch.Tensor | None:
         """The dropout mask of every step ``[T, B, ...]`` shaped like ``like``: the recorded one (padding 1),
@@ -462,40 +476,70 @@ class LearnedAgent(Agent):
         return (*sparse, angle4)
 
     def _encode(
-        self, sparse: tuple[np.ndarray, np.ndarray, np.ndarray], n: int, cand_view: np.ndarray, angle4: np.ndarray
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+        self, sparse: tuple[np.ndarray, np.ndarray, np.ndarray], n: int, cand_view: np.ndarray, angle4: np.ndarray,
+        episode: np.ndarray | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
         """Views ``[36 n, H]`` and candidates ``[C, H]`` of ``n`` panoramas given by their nonzeros
-        (rows ``36 (t B + b) + view``) and candidate views ``[n, K]`` (-1 padding) with angles ``[n, K, 4]``."""
+        (rows ``36 p + view`` of panorama ``p``) and candidate views ``[n, K]`` (-1 padding) with angles
+        ``[n, K, 4]``; ``episode [n]``: each panorama's episode (default ``p mod B``: panoramas ``t B + b``)."""
         if not self.config.use_vision:
             sparse = (sparse[0][:0], sparse[1][:0], sparse[2][:0])
-        batch = len(self.episodes)
-        if self.channel_mask is not None:  # agent.feature_dropout: row 36 (t B + b) + view belongs to episode b
+        if episode is None:
+            episode = np.arange(n) % len(self.episodes)
+        if self.channel_mask is not None:  # agent.feature_dropout: the mask of the panorama's episode
             row, col, val = sparse
-            sparse = (row, col, val * self.channel_mask[(row // 36) % batch, col])  # float32 both
+            sparse = (row, col, val * self.channel_mask[episode[row // 36], col])  # float32 both
         cand_rows = np.where(cand_view >= 0, np.arange(n)[:, None] * 36 + cand_view, -1).reshape(-1)
         return fused_encode(
             self.views.proj[0], self.cands.proj[0], sparse, n * 36, cand_rows, angle4.reshape(-1, 4),
-            self.grounding, self.relevance, (np.arange(n * 36) // 36) % batch,
+            self.grounding, self.relevance, np.repeat(episode, 36),
         )  # fmt: skip
 
-    def encode(self, obs: Observation) -> tuple[torch.Tensor, torch.Tensor]:
+    def encode(self, obs: Observation, rows: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Projected views ``[B, 36, H]`` and candidate encodings ``[B, K, H]`` (after dropout) of one
-        observation; the same function as ``views.project`` and ``cands`` over :meth:`visual`."""
-        b = len(obs)
+        observation; the same function as ``views.project`` and ``cands`` over :meth:`visual`. With ``rows``
+        (batch indices, ascending) those agents' only: ``[R, 36, H]`` and ``[R, K, H]``."""
+        b, k = len(obs), obs.cand_view.shape[1]
         *sparse, angle4 = self.record_inputs(obs)
-        views, cands = self._encode(tuple(sparse), b, obs.cand_view, angle4)
-        return views.view(b, 36, -1), self.drop(cands.view(b, obs.cand_view.shape[1], -1), "cands")
+        if rows is None:
+            views, cands = self._encode(tuple(sparse), b, obs.cand_view, angle4)
+            return views.view(b, 36, -1), self.drop(cands.view(b, k, -1), "cands")
+        keep = np.zeros(b, dtype=bool)
+        keep[rows] = True
+        picked = select_panoramas(tuple(sparse), keep)
+        views, cands = self._encode(picked, len(rows), obs.cand_view[rows], angle4[rows], rows)
+        return views.view(len(rows), 36, -1), self.drop(cands.view(len(rows), k, -1), "cands", rows)
 
-    def encode_replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor]:
-        """:meth:`encode` of every recorded step at once: views ``[T, B, 36, H]``, candidates ``[T, B, K, H]``."""
+    def encode_replay(
+        self, trace: Trace, active: np.ndarray | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+        """:meth:`encode` of every recorded step at once: views ``[T, B, 36, H]``, candidates ``[T, B, K, H]``.
+
+        ``active [T, B]`` (optional): encode those (step, episode) pairs only, returned in their row-major
+        order as ``[R, 36, H]`` and ``[R, K, H]`` (the same values, the work of the others saved)."""
         steps, b = trace.steps, len(self.episodes)
-        rows = [s["sparse"][0] + t * b * 36 for t, s in enumerate(steps)]
-        sparse = (np.concatenate(rows), *(np.concatenate([s["sparse"][i] for s in steps]) for i in (1, 2)))
+        t_n = len(steps)
         cand_view = stack_padded([s["cand_view"] for s in steps], -1)
         angle4 = stack_padded([s["angle4"] for s in steps])
         k = cand_view.shape[2]
-        views, cands = self._encode(sparse, len(steps) * b, cand_view.reshape(-1, k), angle4)
-        return views.view(len(steps), b, 36, -1), self.replay_drop(cands.view(len(steps), b, k, -1), "cands")
+        if active is None:
+            rows = [s["sparse"][0] + t * b * 36 for t, s in enumerate(steps)]
+            sparse = (np.concatenate(rows), *(np.concatenate([s["sparse"][i] for s in steps]) for i in (1, 2)))
+            views, cands = self._encode(sparse, t_n * b, cand_view.reshape(-1, k), angle4)
+            return views.view(t_n, b, 36, -1), self.replay_drop(cands.view(t_n, b, k, -1), "cands")
+        rows = [s["sparse"][0] + t * b * 36 for t, s in enumerate(steps)]
+        sparse = (np.concatenate(rows), *(np.concatenate([s["sparse"][i] for s in steps]) for i in (1, 2)))
+        flat = active.reshape(-1)
+        sparse = select_panoramas(sparse, flat)
+        picked = np.flatnonzero(flat)
+        views, cands = self._encode(
+            sparse, len(picked), cand_view.reshape(-1, k)[picked], angle4.reshape(t_n * b, k, 4)[picked], picked % b
+        )
+        cands = cands.view(len(picked), k, -1)
+        mask = self.replay_mask("cands", cands.new_empty(t_n, b, k, cands.shape[2]))
+        if mask is not None:
+            cands = cands * mask.view(t_n * b, k, -1)[torch.from_numpy(picked).to(cands.device)]
+        return views.view(len(picked), 36, -1), cands
 
     def visual(self, obs: Observation) -> tuple[torch.Tensor, torch.Tensor]:
         """The panorama ``[B, 36, V]`` and candidate features ``[B, K, V + A]`` as tensors (vision ablation

@@ -282,6 +282,23 @@ class ActionScorer(nn.Module):
         full_mask = torch.cat([torch.ones(batch, 1, dtype=torch.bool, device=mask.device), mask], dim=1)
         return logits.masked_fill(~full_mask, -1e9)
 
+    def entries(
+        self, state: torch.Tensor, entries: torch.Tensor, rows: torch.Tensor, cols: torch.Tensor, width: int,
+        stop: torch.Tensor | None = None,
+    ) -> torch.Tensor:  # fmt: skip
+        """:meth:`forward` given the real candidates only: ``entries [E, H]`` at ``(rows, cols)`` of a
+        ``[B, width]`` candidate grid (the rest at -1e9). The same logits (to float rounding) for a
+        fraction of the work when most of the grid is padding, as a replay's graphs are."""
+        batch, h = state.shape
+        w = self.fuse.weight
+        own = torch.addmm(self.fuse.bias, state, w[:, :h].t())  # [B, H]
+        stop_cand = self.stop.expand(batch, -1) if stop is None else self.stop + stop
+        score = self.score.weight[0]
+        stop_logit = torch.tanh(own + stop_cand @ w[:, h:].t()) @ score + self.score.bias
+        picked = torch.tanh(own[rows] + entries @ w[:, h:].t()) @ score + self.score.bias
+        grid = stop_logit.new_full((batch, width), -1e9).index_put((rows, cols), picked)
+        return torch.cat([stop_logit.unsqueeze(1), grid], dim=1)
+
 
 def direction_targets(heading: np.ndarray, elevation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The view containing each (heading, elevation) and the offset from its centre in ``[-1, 1]^2``."""

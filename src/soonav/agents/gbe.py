@@ -48,6 +48,20 @@ def candidate_positions(obs: Observation) -> np.ndarray:
     return obs.position[:, None, :] + obs.cand_distance[:, :, None] * direction
 
 
+def trace_active(steps: list[dict], batch: int) -> np.ndarray:
+    """``[T, B]`` bool: the (step, episode) pairs of a trace that acted (the rows each step's graph update took)."""
+    active = np.zeros((len(steps), batch), dtype=bool)
+    for t, step in enumerate(steps):
+        if step["last"]:
+            active[t, step["last"][0]] = True
+    return active
+
+
+def scatter_rows(values: torch.Tensor, rows: torch.Tensor, count: int) -> torch.Tensor:
+    """``values [R, ...]`` placed at ``rows`` of a zero ``[count, ...]`` tensor (gradients flow back)."""
+    return values.new_zeros(count, *values.shape[1:]).index_copy(0, rows, values)
+
+
 @dataclass
 class Plan:
     """What the graph planner gives the decision, per agent (N slots, padded)."""
@@ -84,26 +98,39 @@ class GBE(LearnedAgent):
         self.c = torch.zeros_like(self.summary)
 
     def step(self, obs: Observation) -> StepOutput:
-        views, cands = self.encode(obs)
-        own = torch.tanh(self.node_proj(self.drop(self.views(views, self.summary), "pool")))
-        plan = self.plan(obs, own, cands)
-        self.h, self.c = self.cell(torch.cat([plan.graph, own], dim=1), (self.h, self.c))
-        state = self.cross(self.h, self.ctx, self.ctx_mask)
-        logits = self.score(state, plan.features, plan.travel, plan.frontier, plan.current)
-        nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), plan.slots], axis=1)
-        return StepOutput(logits, nodes, state, views, self.value_head(state).squeeze(1))
+        """One decision for the agents still going (a finished episode's row: -1e9 logits, zero outputs)."""
+        b = len(obs)
+        rows = np.flatnonzero(~obs.done)
+        at = torch.from_numpy(rows).to(self.device)
+        views, cands = self.encode(obs, rows)  # [R, 36, H], [R, K, H]
+        own = torch.tanh(self.node_proj(self.drop(self.views(views, self.summary[at]), "pool", rows)))
+        own_all = scatter_rows(own, at, b)
+        plan = self.plan(obs, own_all, scatter_rows(cands, at, b))
+        self.h, self.c = self.cell(torch.cat([plan.graph, own_all], dim=1), (self.h, self.c))
+        state = self.cross(self.h[at], self.ctx[at], self.ctx_mask[at])
+        scored = self.score(state, plan.features[at], plan.travel[at], plan.frontier[at], plan.current[at])
+        logits = scored.new_full((b, scored.shape[1]), -1e9).index_copy(0, at, scored)
+        nodes = np.concatenate([np.full((b, 1), -1, dtype=np.int64), plan.slots], axis=1)
+        value = scatter_rows(self.value_head(state).squeeze(1), at, b)
+        return StepOutput(logits, nodes, scatter_rows(state, at, b), scatter_rows(views, at, b), value)
 
     def score(
         self, state: torch.Tensor, features: torch.Tensor, travel: torch.Tensor, frontier: torch.Tensor,
         current: torch.Tensor,
     ) -> torch.Tensor:  # fmt: skip
-        """Logits ``[B, 1 + N]``: STOP, then every slot (frontier slots only are allowed)."""
-        d = travel.unsqueeze(2)
-        nodes_in = features + self.travel(torch.cat([d / 10.0, 1.0 / (1.0 + d)], dim=2))
+        """Logits ``[B, 1 + N]``: STOP, then every slot (frontier slots only are allowed; the others are not
+        computed)."""
+        b = len(state)
+        rows, cols = frontier.nonzero(as_tuple=True)
+        stop_here = self.config.stop_scoring == "current_node"  # "stop here" is scored like "go to" the current node
+        if stop_here:  # the current slots first, then the frontier's
+            rows, cols = torch.cat([torch.arange(b, device=state.device), rows]), torch.cat([current, cols])
+        d = travel[rows, cols].unsqueeze(1)
+        nodes_in = features[rows, cols] + self.travel(torch.cat([d / 10.0, 1.0 / (1.0 + d)], dim=1))
         here = None
-        if self.config.stop_scoring == "current_node":  # "stop here" is scored like "go to" the current node
-            here = nodes_in[torch.arange(len(state), device=state.device), current]
-        return self.scorer(state, nodes_in, frontier, here)
+        if stop_here:
+            here, nodes_in, rows, cols = nodes_in[:b], nodes_in[b:], rows[b:], cols[b:]
+        return self.scorer.entries(state, nodes_in, rows, cols, frontier.shape[1], here)
 
     def plan(self, obs: Observation, own: torch.Tensor | None, cands: torch.Tensor | None) -> Plan | None:
         """Update the explored graph with this step (``own [B, H]``, ``cands [B, K, H]``) and read it
@@ -123,10 +150,11 @@ class GBE(LearnedAgent):
         feats, mask = mem.features()
         adjacency = normalised_adjacency(torch.from_numpy(snap["adjacency"]).to(self.device), mask)
         dev = self.device
+        active = torch.from_numpy(~obs.done).to(dev)[:, None]  # a finished episode's graph is not computed
         return Plan(
-            graph=self.gcn.local_mean(feats, adjacency, torch.from_numpy(snap["local"]).to(dev)),
+            graph=self.gcn.local_mean(feats, adjacency, torch.from_numpy(snap["local"]).to(dev), mask & active),
             features=feats,
-            frontier=torch.from_numpy(snap["frontier"]).to(dev),
+            frontier=torch.from_numpy(snap["frontier"]).to(dev) & active,
             travel=torch.from_numpy(snap["travel"]).to(dev),
             current=torch.from_numpy(snap["current"]).to(dev),
             slots=snap["slots"],
@@ -142,33 +170,45 @@ class GBE(LearnedAgent):
 
     def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, list[dict]]:
         """All steps at once: node features rebuilt from every step's encodings (cumulative candidate
-        means, own encodings from the visit on), one GCN over ``[T * B]`` graphs, one LSTM pass."""
+        means, own encodings from the visit on), one GCN over the graphs, one LSTM pass. Only the (step,
+        episode) pairs that acted are computed (an episode's steps after it ended hold -1e9 logits, value 0)."""
         steps, b, h, dev = trace.steps, len(self.episodes), self.config.hidden, self.device
         t_n = len(steps)
-        views, cands = self.encode_replay(trace)  # [T, B, 36, H], [T, B, K, H]
-        pooled = self.views(views.view(t_n * b, 36, h), self.summary.repeat(t_n, 1)).view(t_n, b, h)
-        own = torch.tanh(self.node_proj(self.replay_drop(pooled, "pool")))  # [T, B, H]
+        acted = trace_active(steps, b)  # [T, B]
+        picked = torch.from_numpy(np.flatnonzero(acted)).to(dev)  # R rows of the flat T B grid
+        episode = picked % b
+        views_r, cands_r = self.encode_replay(trace, acted)  # [R, 36, H], [R, K, H]
+        pooled = self.views(views_r, self.summary[episode])
+        mask = self.replay_mask("pool", pooled.new_empty(t_n, b, h))
+        if mask is not None:
+            pooled = pooled * mask.view(t_n * b, h)[picked]
+        own_r = torch.tanh(self.node_proj(pooled))
+        own = scatter_rows(own_r, picked, t_n * b).view(t_n, b, h)
+        cands = scatter_rows(cands_r, picked, t_n * b).view(t_n, b, *cands_r.shape[1:])
         feats = replayed_features(steps, own, cands)  # [T, B, N, H]
         n = feats.shape[2]
-        feats = feats.view(t_n * b, n, h)
+        feats = feats.view(t_n * b, n, h)[picked]
         slots = stack_padded([s["slots"] for s in steps], -1)
         adjacency = torch.from_numpy(stack_padded([s["adjacency"] for s in steps])).to(dev).view(t_n * b, n, n)
-        valid = torch.from_numpy(slots >= 0).to(dev).view(t_n * b, n)
-        local = torch.from_numpy(stack_padded([s["local"] for s in steps])).to(dev).view(t_n * b, n)
-        graph = self.gcn.local_mean(feats, normalised_adjacency(adjacency, valid), local).view(t_n, b, h)
+        valid = torch.from_numpy(slots >= 0).to(dev).view(t_n * b, n)[picked]
+        local = torch.from_numpy(stack_padded([s["local"] for s in steps])).to(dev).view(t_n * b, n)[picked]
+        graph_r = self.gcn.local_mean(feats, normalised_adjacency(adjacency[picked], valid), local, valid)
+        graph = scatter_rows(graph_r, picked, t_n * b).view(t_n, b, h)
         cell = self.cell
         hs = torch.lstm(
             torch.cat([graph, own], dim=2), (self.summary[None], torch.zeros_like(self.summary)[None]),
             [cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh], True, 1, 0.0, self.training, False, False,
         )[0]  # fmt: skip
-        ctx, ctx_mask = self.ctx.repeat(t_n, 1, 1), self.ctx_mask.repeat(t_n, 1)
-        state = self.cross(hs.reshape(t_n * b, h), ctx, ctx_mask)
-        travel = torch.from_numpy(stack_padded([s["travel"] for s in steps])).to(dev).view(t_n * b, n)
-        frontier = torch.from_numpy(stack_padded([s["frontier"] for s in steps])).to(dev).view(t_n * b, n)
-        current = torch.from_numpy(np.stack([s["current"] for s in steps])).to(dev).view(-1)
-        logits = self.score(state, feats, travel, frontier, current).view(t_n, b, n + 1)
-        values = self.value_head(state).view(t_n, b)
-        return logits, values, state.view(t_n, b, h), views, [{} for _ in steps]
+        state = self.cross(hs.reshape(t_n * b, h)[picked], self.ctx[episode], self.ctx_mask[episode])
+        travel = torch.from_numpy(stack_padded([s["travel"] for s in steps])).to(dev).view(t_n * b, n)[picked]
+        frontier = torch.from_numpy(stack_padded([s["frontier"] for s in steps])).to(dev).view(t_n * b, n)[picked]
+        current = torch.from_numpy(np.stack([s["current"] for s in steps])).to(dev).view(-1)[picked]
+        logits_r = self.score(state, feats, travel, frontier, current)
+        logits = logits_r.new_full((t_n * b, n + 1), -1e9).index_copy(0, picked, logits_r).view(t_n, b, n + 1)
+        values = scatter_rows(self.value_head(state).squeeze(1), picked, t_n * b).view(t_n, b)
+        states = scatter_rows(state, picked, t_n * b).view(t_n, b, h)
+        views = scatter_rows(views_r, picked, t_n * b).view(t_n, b, 36, h)
+        return logits, values, states, views, [{} for _ in steps]
 
     def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
         il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None

@@ -40,8 +40,11 @@ class PlainGCN(GCN):
             x = torch.relu(torch.bmm(adjacency, layer(x)))
         return x
 
-    def local_mean(self, features: torch.Tensor, adjacency: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
-        """The mean of :meth:`forward` over the ``local`` rows ``[B, H]`` (the last layer at those rows only)."""
+    def local_mean(
+        self, features: torch.Tensor, adjacency: torch.Tensor, local: torch.Tensor, rows: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The mean of :meth:`forward` over the ``local`` rows ``[B, H]`` (the last layer at those rows only;
+        every node computed, whatever ``rows`` allows)."""
         x = features
         for layer in self.layers[:-1]:
             x = torch.relu(torch.bmm(adjacency, layer(x)))

@@ -38,12 +38,23 @@ class GCN(nn.Module):
             x = x + torch.relu(torch.bmm(adjacency, layer(x)))
         return x
 
-    def local_mean(self, features: torch.Tensor, adjacency: torch.Tensor, local: torch.Tensor) -> torch.Tensor:
+    def local_mean(
+        self, features: torch.Tensor, adjacency: torch.Tensor, local: torch.Tensor, rows: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """``graph_output(forward(V, A), local)`` ``[B, H]`` with the last layer computed at the ``local``
-        rows only: ``A (x W + b) = (A x) W + b`` as the valid rows of ``A`` sum to 1."""
+        rows only: ``A (x W + b) = (A x) W + b`` as the valid rows of ``A`` sum to 1.
+
+        ``rows [B, N]`` (optional): the nodes whose layer outputs are computed, the valid slots (``A``'s other
+        columns are zero: the same output) of the graphs whose output is used (another graph's may be anything)."""
         x = features
+        picked = None if rows is None else rows.reshape(-1).nonzero().squeeze(1)
         for layer in self.layers[:-1]:
-            x = x + torch.relu(torch.bmm(adjacency, layer(x)))
+            if picked is None:
+                y = layer(x)
+            else:
+                flat = x.reshape(-1, x.shape[2])
+                y = flat.new_zeros(flat.shape).index_copy(0, picked, layer(flat[picked])).view(x.shape)
+            x = x + torch.relu(torch.bmm(adjacency, y))
         width = max(int(local.sum(1).max()), 1)
         order = torch.sort(local.to(torch.int8), dim=1, descending=True, stable=True).indices[:, :width]
         weight = local.gather(1, order).to(x.dtype)  # [B, L]: 1 on the local rows, 0 on padding
