@@ -1,7 +1,7 @@
 """Does longer training hold up? Score checkpoints of one run on one split, with intervals and paired differences.
 
-A run keeps only ``best.pt`` and ``last.pt``; copies of ``last.pt`` taken while it trains (every
-``train.checkpoint_every`` iterations) give the checkpoints along the way. Each checkpoint is scored with
+A run trained with ``train.keep_every=N`` keeps ``checkpoints/iter_<k N>.pt`` along the way (else only
+``best.pt`` and ``last.pt``: copies of ``last.pt`` taken while it trains serve too). Each checkpoint is scored with
 the official metrics on the same episodes (``--episodes`` spread over the split, as the trainer's final
 evaluation spreads them); intervals are the reports' bootstrap over objects, and every checkpoint is
 compared with the first (or ``--against`` an iteration) by a paired bootstrap (``separated``: its 95% interval excludes zero).

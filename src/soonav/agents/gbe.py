@@ -185,9 +185,8 @@ class GBE(LearnedAgent):
         own_r = torch.tanh(self.node_proj(pooled))
         own = scatter_rows(own_r, picked, t_n * b).view(t_n, b, h)
         cands = scatter_rows(cands_r, picked, t_n * b).view(t_n, b, *cands_r.shape[1:])
-        feats = replayed_features(steps, own, cands)  # [T, B, N, H]
-        n = feats.shape[2]
-        feats = feats.view(t_n * b, n, h)[picked]
+        feats = replayed_features(steps, own, cands, picked)  # [R, N, H]
+        n = feats.shape[1]
         slots = stack_padded([s["slots"] for s in steps], -1)
         adjacency = torch.from_numpy(stack_padded([s["adjacency"] for s in steps])).to(dev).view(t_n * b, n, n)
         valid = torch.from_numpy(slots >= 0).to(dev).view(t_n * b, n)[picked]

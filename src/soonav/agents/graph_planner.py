@@ -219,10 +219,13 @@ def snapshot(memory: GraphMemory) -> dict:
     }  # fmt: skip
 
 
-def replayed_features(steps: Sequence[dict], own: torch.Tensor, cands: torch.Tensor) -> torch.Tensor:
+def replayed_features(
+    steps: Sequence[dict], own: torch.Tensor, cands: torch.Tensor, rows: torch.Tensor | None = None
+) -> torch.Tensor:
     """Every step's node features ``V [T, B, N, H]`` from the steps' :func:`snapshot` records and encodings
     (``own [T, B, H]``: the visited node's, ``cands [T, B, K, H]``): what :meth:`GraphMemory.features` gave
-    at each step, a visited node's own encoding (from its visit on), an observed node's running mean."""
+    at each step, a visited node's own encoding (from its visit on), an observed node's running mean.
+    ``rows`` (optional, into the flat ``T B`` grid): those (step, episode) pairs only, ``[R, N, H]``."""
     t_n, b, h = own.shape
     dev = own.device
     visited = torch.from_numpy(stack_padded([s["visited"] for s in steps])).to(dev)  # [T, B, N]
@@ -230,12 +233,15 @@ def replayed_features(steps: Sequence[dict], own: torch.Tensor, cands: torch.Ten
     vt, vb, vs, ot, ob, os_, ok = ([] for _ in range(7))
     for t, s in enumerate(steps):
         if s["last"]:
-            rows, s0, b_, slot, k = s["last"]
-            vt.append(np.full(len(rows), t)), vb.append(rows), vs.append(s0)
+            acting, s0, b_, slot, k = s["last"]
+            vt.append(np.full(len(acting), t)), vb.append(acting), vs.append(s0)
             ot.append(np.full(len(b_), t)), ob.append(b_), os_.append(slot), ok.append(k)
     vt, vb, vs, ot, ob, os_, ok = (torch.from_numpy(np.concatenate(x)).to(dev) for x in (vt, vb, vs, ot, ob, os_, ok))
     vis = own.new_zeros(b, n, h).index_put((vb, vs), own[vt, vb])  # a node is visited once (moves go to frontier nodes)
     seen = own.new_zeros(t_n, b, n, h).index_put((ot, ob, os_), cands[ot, ob, ok], accumulate=True)
     seen = (own.new_ones(t_n, t_n).tril() @ seen.view(t_n, -1)).view(t_n, b, n, h)  # running sums, not cumsum
     count = torch.from_numpy(stack_padded([s["count"] for s in steps])).to(dev).clamp(min=1.0).unsqueeze(3)
-    return torch.where(visited.unsqueeze(3), vis.unsqueeze(0), seen / count)
+    if rows is None:
+        return torch.where(visited.unsqueeze(3), vis.unsqueeze(0), seen / count)
+    visited, count, seen = (x.reshape(t_n * b, *x.shape[2:])[rows] for x in (visited, count, seen))
+    return torch.where(visited.unsqueeze(2), vis[rows % b], seen / count)
