@@ -353,3 +353,15 @@ def test_a_later_option_at_its_neutral_value_keeps_every_run_name(tmp_path) -> N
         assert run_digest(config, tmp_path) == run_digest(older, tmp_path), key
         changed = {**config, section: {**config[section], key: others[section, key]}}
         assert run_digest(changed, tmp_path) != run_digest(config, tmp_path), key
+
+
+def test_the_full_budget_decays_its_learning_rate_and_short_trains_as_before() -> None:
+    """``full`` trains with the cosine schedule chosen on val_unseen_house; ``short`` keeps the constant rate
+    (its overrides, so its finished runs' names, are what they were)."""
+    from soonav.config import RunConfig, apply_overrides
+    from soonav.experiments.recipes import BUDGETS
+
+    assert "train.lr_schedule=cosine" in BUDGETS["full"].overrides()
+    assert not any(o.startswith("train.lr_schedule") for o in BUDGETS["short"].overrides())
+    config = apply_overrides(RunConfig(agent_name="gbe"), list(BUDGETS["full"].overrides()))
+    assert config.train.lr_schedule == "cosine" and config.train.iterations == 6500

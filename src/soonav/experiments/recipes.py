@@ -79,6 +79,10 @@ class Budget:
     #: descriptions is 1.11-1.21 at 300 iterations against 0.93-0.94 at 900 (other items' 1.25-1.45 and
     #: 1.42-1.56), and it writes 260-624 distinct descriptions for 4,000 paths against 771-1,006.
     speaker_iterations: int | None = None
+    #: ``train.lr_schedule``. GBE on fao-reverie, 3,000 iterations, 2 seeds (``results/long-training-gbe-fao-reverie``):
+    #: with cosine decay SR on val_unseen_house at 3,000 is above 1,000 by +4.5 and +4.3 (both separated) and the
+    #: last model is the best scored; at a constant 1e-3 it dips at 2,000 (-2.5 against 1,000, separated).
+    lr_schedule: str = "constant"
 
     def overrides(self, speaker: bool = False) -> tuple[str, ...]:
         """Trainer overrides for this budget (``speaker``: for the speaker stage, its own iterations)."""
@@ -91,6 +95,7 @@ class Budget:
             f"train.eval_every={self.eval_every}",
             f"train.eval_max_episodes={self.eval_max_episodes}",
             f"train.checkpoint_every={self.eval_every}",
+            *((f"train.lr_schedule={self.lr_schedule}",) if self.lr_schedule != "constant" else ()),
         )
 
 
@@ -110,8 +115,19 @@ BUDGETS = {
         minutes=19,
         speaker_iterations=900,
     ),
-    # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split (GBE: about 3 h a run on 2 cores)
-    "full": Budget("full", "default", iterations=6500, batch_size=16, eval_every=500, eval_max_episodes=0, minutes=600),
+    # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split, the learning rate decayed (cosine)
+    # to 0. GBE trains at 24.8 episodes/s on fao-synth with the demo's weights (1.51x the 6a83043 code, 3fe6467);
+    # fao-reverie's longer episodes are slower (about 13 episodes/s before 24578f9; not re-timed since)
+    "full": Budget(
+        "full",
+        "default",
+        iterations=6500,
+        batch_size=16,
+        eval_every=500,
+        eval_max_episodes=0,
+        minutes=600,
+        lr_schedule="cosine",
+    ),  # fmt: skip
 }
 
 T3 = paper.TABLE3
