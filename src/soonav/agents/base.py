@@ -522,13 +522,11 @@ class LearnedAgent(Agent):
         cand_view = stack_padded([s["cand_view"] for s in steps], -1)
         angle4 = stack_padded([s["angle4"] for s in steps])
         k = cand_view.shape[2]
-        if active is None:
-            rows = [s["sparse"][0] + t * b * 36 for t, s in enumerate(steps)]
-            sparse = (np.concatenate(rows), *(np.concatenate([s["sparse"][i] for s in steps]) for i in (1, 2)))
-            views, cands = self._encode(sparse, t_n * b, cand_view.reshape(-1, k), angle4)
-            return views.view(t_n, b, 36, -1), self.replay_drop(cands.view(t_n, b, k, -1), "cands")
         rows = [s["sparse"][0] + t * b * 36 for t, s in enumerate(steps)]
         sparse = (np.concatenate(rows), *(np.concatenate([s["sparse"][i] for s in steps]) for i in (1, 2)))
+        if active is None:
+            views, cands = self._encode(sparse, t_n * b, cand_view.reshape(-1, k), angle4)
+            return views.view(t_n, b, 36, -1), self.replay_drop(cands.view(t_n, b, k, -1), "cands")
         flat = active.reshape(-1)
         sparse = select_panoramas(sparse, flat)
         picked = np.flatnonzero(flat)
