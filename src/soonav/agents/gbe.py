@@ -57,9 +57,9 @@ def trace_active(steps: list[dict], batch: int) -> np.ndarray:
     return active
 
 
-def scatter_rows(values: torch.Tensor, rows: torch.Tensor, count: int) -> torch.Tensor:
-    """``values [R, ...]`` placed at ``rows`` of a zero ``[count, ...]`` tensor (gradients flow back)."""
-    return values.new_zeros(count, *values.shape[1:]).index_copy(0, rows, values)
+def scatter_rows(values: torch.Tensor, rows: torch.Tensor, count: int, fill: float = 0.0) -> torch.Tensor:
+    """``values [R, ...]`` placed at ``rows`` of a ``[count, ...]`` tensor of ``fill`` (gradients flow back)."""
+    return values.new_full((count, *values.shape[1:]), fill).index_copy(0, rows, values)
 
 
 @dataclass
@@ -109,7 +109,7 @@ class GBE(LearnedAgent):
         self.h, self.c = self.cell(torch.cat([plan.graph, own_all], dim=1), (self.h, self.c))
         state = self.cross(self.h[at], self.ctx[at], self.ctx_mask[at])
         scored = self.score(state, plan.features[at], plan.travel[at], plan.frontier[at], plan.current[at])
-        logits = scored.new_full((b, scored.shape[1]), -1e9).index_copy(0, at, scored)
+        logits = scatter_rows(scored, at, b, -1e9)
         nodes = np.concatenate([np.full((b, 1), -1, dtype=np.int64), plan.slots], axis=1)
         value = scatter_rows(self.value_head(state).squeeze(1), at, b)
         return StepOutput(logits, nodes, scatter_rows(state, at, b), scatter_rows(views, at, b), value)
@@ -203,7 +203,7 @@ class GBE(LearnedAgent):
         frontier = torch.from_numpy(stack_padded([s["frontier"] for s in steps])).to(dev).view(t_n * b, n)[picked]
         current = torch.from_numpy(np.stack([s["current"] for s in steps])).to(dev).view(-1)[picked]
         logits_r = self.score(state, feats, travel, frontier, current)
-        logits = logits_r.new_full((t_n * b, n + 1), -1e9).index_copy(0, picked, logits_r).view(t_n, b, n + 1)
+        logits = scatter_rows(logits_r, picked, t_n * b, -1e9).view(t_n, b, n + 1)
         values = scatter_rows(self.value_head(state).squeeze(1), picked, t_n * b).view(t_n, b)
         states = scatter_rows(state, picked, t_n * b).view(t_n, b, h)
         views = scatter_rows(views_r, picked, t_n * b).view(t_n, b, 36, h)

@@ -127,7 +127,7 @@ BUDGETS = {
         eval_max_episodes=0,
         minutes=600,
         lr_schedule="cosine",
-    ),  # fmt: skip
+    ),
 }
 
 T3 = paper.TABLE3
