@@ -167,3 +167,41 @@ def test_learned_language_needs_no_minilm_and_the_pretrained_one_says_what_to_in
     assert nodes.shape == (2,) and directions.shape == (2, 2)
     with pytest.raises(language.SoonavError, match=r"soonav\[language\]"):
         _agent(setup, pretrained_language=True)
+
+
+@pytest.mark.parametrize("pretrained", [pytest.param(True, marks=needs_minilm), False])
+def test_acting_rows_only_equal_every_row(setup, pretrained) -> None:
+    """A step computing the acting agents' rows only gives the values every row's computation gives there:
+    logits at the acting rows (teacher-forced and sampled rollouts whose episodes end at different steps),
+    the same training loss and gradients, the same greedy trajectories."""
+    _, env, episodes, _ = setup
+    batch = episodes[:6]
+    outputs = {}
+    for compact in (True, False):
+        agent = _agent(setup, pretrained_language=pretrained)
+        agent.compact = compact
+        logits, done = [], []
+        step = agent.step
+
+        def recording(obs, step=step, logits=logits, done=done):
+            out = step(obs)
+            logits.append(out.logits.detach())
+            done.append(obs.done.copy())
+            return out
+
+        agent.step = recording
+        torch.manual_seed(3)  # dropout 0: the sampled rollouts are alike
+        loss, _ = agent.rollout_loss(env, batch)
+        loss.backward()
+        grads = torch.cat([p.grad.flatten() for p in agent.parameters() if p.grad is not None])
+        agent.step = step
+        agent.eval()
+        with torch.no_grad():
+            paths = [t.path for t in agent.run(env, batch)]
+        outputs[compact] = (paths, logits, done, loss.detach(), grads)
+    (p1, l1, d1, loss1, g1), (p0, l0, d0, loss0, g0) = outputs[True], outputs[False]
+    assert p1 == p0 and len(l1) == len(l0) and sum(d.sum() for d in d1) > 6  # rows finish at different steps
+    for a, b, d in zip(l1, l0, d1):
+        assert torch.allclose(a[~d], b[~d], atol=1e-5)
+        assert (a[d] == -1e9).all()
+    assert torch.allclose(loss1, loss0, atol=1e-5) and torch.allclose(g1, g0, atol=1e-5)

@@ -32,7 +32,7 @@ from torch.nn import functional as F
 
 from soonav.agents.base import LearnedAgent, StepOutput
 from soonav.agents.encoders import CandidateEncoder, WordGrounding
-from soonav.agents.gbe import candidate_positions
+from soonav.agents.gbe import candidate_positions, scatter_rows
 from soonav.agents.graph_planner import GraphMemory
 from soonav.agents.language import DIM, PretrainedText
 from soonav.agents.text import Vocab, instruction_text
@@ -176,6 +176,9 @@ class GraphTransformer(LearnedAgent):
     #: ``T * B`` decisions) measured 0.84x the per-step rollout's episodes/s and twice its peak memory here
     #: (fao-synth, batch 16, one thread): every step's graph is padded to the last step's size.
     replays = False
+    #: Whether a step computes the acting agents' rows only (a finished episode's later steps are half the
+    #: rows of a training batch's rollouts); False computes every row, the same values where they act.
+    compact = True
 
     def __init__(
         self,
@@ -256,67 +259,79 @@ class GraphTransformer(LearnedAgent):
         self.words: list[tuple[torch.Tensor, torch.Tensor]] | None = None
         self.table: torch.Tensor | None = None
 
-    def word_keys(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """The instruction's keys and values for every layer's cross-attention (local first), once per batch."""
+    def word_keys(self, rows: np.ndarray) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """The instruction's keys and values for every layer's cross-attention (local first) at the batch rows
+        ``rows`` (computed once per batch)."""
         if self.words is None:
             layers = [self.local_layer, *(self.global_layers if self.config.global_branch else ())]
             self.words = [layer.cross.keys_values(self.ctx) for layer in layers]
-        return self.words
+        if len(rows) == len(self.ctx):
+            return self.words
+        at = torch.from_numpy(rows).to(self.device)
+        return [(k[at], v[at]) for k, v in self.words]
 
     # --- one decision ---------------------------------------------------------------------------
-    def perceive(self, obs: Observation) -> tuple[torch.Tensor, torch.Tensor]:
-        """View tokens ``[B, 36, H]`` and candidate tokens ``[B, K, H]``: the shared encoders plus, with
-        the pretrained language, the name embeddings of what each shows."""
-        views, cands = self.encode(obs)
+    def perceive(self, obs: Observation, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        """View tokens ``[R, 36, H]`` and candidate tokens ``[R, K, H]`` of the batch rows ``rows``: the shared
+        encoders plus, with the pretrained language, the name embeddings of what each shows."""
+        views, cands = self.encode(obs, rows)
         if hasattr(self, "name_proj") and self.config.use_vision:
             if self.table is None:  # once per batch: the weights change between batches only
                 self.table = self.name_proj(self.names)  # [D, H]: each channel's name in the model's space
             table = self.table
             d = self.feature_dim
-            pano = torch.from_numpy(self.masked_features(obs.pano)).to(self.device)
-            feats = self.masked_features(np.ascontiguousarray(obs.cand_feature[:, :, :d]))
+            pano = torch.from_numpy(self.masked_features(obs.pano)[rows]).to(self.device)
+            feats = self.masked_features(np.ascontiguousarray(obs.cand_feature[:, :, :d]))[rows]
             feats = torch.from_numpy(feats).to(self.device)
             views = views + torch.tanh(pano @ table)
             cands = cands + torch.tanh(feats @ table)
         return views, cands
 
     def step(self, obs: Observation) -> StepOutput:
+        """One decision for the agents still going (``compact``; a finished episode's row: -1e9 logits, zero
+        state and views), or for every row (``compact = False``: the same values at the acting rows)."""
         assert self.memory is not None and self.paths is not None, "reset() first"
         b, dev = len(obs), self.device
-        rows = torch.arange(b, device=dev)
-        views, cands = self.perceive(obs)
-        own = self.views(views, self.summary)  # the attended panorama: the visited node's feature
+        rows = np.flatnonzero(~obs.done) if self.compact else np.arange(b)
+        r, at = len(rows), torch.from_numpy(rows).to(dev)
+        mine = torch.arange(r, device=dev)
+        views, cands = self.perceive(obs, rows)  # [R, 36, H], [R, K, H]
+        own = self.views(views, self.summary[at])  # the attended panorama: the visited node's feature
         mem = self.memory
-        mem.update(~obs.done, obs.node, obs.cand_node, own, cands, obs.position, candidate_positions(obs))
+        mem.update(
+            ~obs.done, obs.node, obs.cand_node, scatter_rows(own, at, b), scatter_rows(cands, at, b),
+            obs.position, candidate_positions(obs),
+        )  # fmt: skip
         self.paths.add(mem)
         n = mem.size
         feats, valid = mem.features()
-        metres, hops = self.paths.read(n)
-        current = torch.from_numpy(mem.current.copy()).to(dev)
-        travel = torch.from_numpy(np.minimum(metres[np.arange(b), mem.current], FAR).astype(np.float32)).to(dev)
-        frontier = torch.from_numpy(mem.frontier()).to(dev)
-        visited = torch.from_numpy(mem.visited[:, :n].copy()).to(dev)
+        feats, valid = feats[at], valid[at]
+        metres, hops = (m[rows] for m in self.paths.read(n))
+        cur = mem.current[rows]
+        current = torch.from_numpy(cur).to(dev)
+        travel = torch.from_numpy(np.minimum(metres[np.arange(r), cur], FAR).astype(np.float32)).to(dev)
+        frontier = torch.from_numpy(mem.frontier()[rows]).to(dev)
+        visited = torch.from_numpy(mem.visited[rows, :n]).to(dev)
         t = travel[..., None]
         nodes = feats + self.visited_emb(visited.long()) + self.travel_proj(torch.cat([t / 10.0, 1.0 / (1.0 + t)], 2))
 
-        local, cand_logits = self.local_branch(obs, views, cands)
+        words = self.word_keys(rows)
+        local, cand_logits = self.local_branch(obs, rows, views, cands, words[0])
         # local scores in the graph's action space: a candidate's is its node's, the rest "elsewhere"
-        cand_slots = np.where(
-            obs.cand_node >= 0, mem.slot_table[np.arange(b)[:, None], np.maximum(obs.cand_node, 0)], -1
-        )
-        far = local[:, 1:2] - F.softplus(self.far_cost) * travel / 10.0  # [B, N]
-        cb, ck = np.nonzero(cand_slots >= 0)
-        idx = (torch.from_numpy(cb).to(dev), torch.from_numpy(cand_slots[cb, ck]).to(dev))
-        node_local = far.index_put(idx, cand_logits[torch.from_numpy(cb).to(dev), torch.from_numpy(ck).to(dev)])
-        local_logits = torch.cat([local[:, :1], node_local], dim=1)  # [B, 1 + N]
+        cand_node = obs.cand_node[rows]
+        cand_slots = np.where(cand_node >= 0, mem.slot_table[rows[:, None], np.maximum(cand_node, 0)], -1)
+        far = local[:, 1:2] - F.softplus(self.far_cost) * travel / 10.0  # [R, N]
+        cb, ck = (torch.from_numpy(x).to(dev) for x in np.nonzero(cand_slots >= 0))
+        node_local = far.index_put((cb, torch.from_numpy(cand_slots).to(dev)[cb, ck]), cand_logits[cb, ck])
+        local_logits = torch.cat([local[:, :1], node_local], dim=1)  # [R, 1 + N]
         local_state = self.local_state
 
         if self.config.global_branch:
-            x = torch.cat([(self.stop_token + nodes[rows, current])[:, None], nodes], dim=1)  # [B, 1 + N, H]
-            keys = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), valid], dim=1)
+            x = torch.cat([(self.stop_token + nodes[mine, current])[:, None], nodes], dim=1)  # [R, 1 + N, H]
+            keys = torch.cat([torch.ones(r, 1, dtype=torch.bool, device=dev), valid], dim=1)
             bias = self.graph_bias(metres, hops)
-            for layer, words in zip(self.global_layers, self.word_keys()[1:]):
-                x = layer(x, bias, keys, words, self.ctx_mask)
+            for layer, layer_words in zip(self.global_layers, words[1:]):
+                x = layer(x, bias, keys, layer_words, self.ctx_mask[at])
             global_logits = self.global_score(x).squeeze(2)
             both = torch.cat([x[:, 0], local_state], dim=1)
             lam = torch.sigmoid(self.gate(both))
@@ -325,31 +340,32 @@ class GraphTransformer(LearnedAgent):
         else:
             logits = local_logits
             state = torch.tanh(self.fuse_state(torch.cat([local_state, local_state], dim=1)))
-        allowed = torch.cat([torch.ones(b, 1, dtype=torch.bool, device=dev), frontier], dim=1)
-        logits = logits.masked_fill(~allowed, -1e9)
+        allowed = torch.cat([torch.ones(r, 1, dtype=torch.bool, device=dev), frontier], dim=1)
+        logits = scatter_rows(logits.masked_fill(~allowed, -1e9), at, b, -1e9)
         action_nodes = np.concatenate([np.full((b, 1), -1, dtype=np.int64), mem.slot_nodes()], axis=1)
-        return StepOutput(logits, action_nodes, state, views)
+        return StepOutput(logits, action_nodes, scatter_rows(state, at, b), scatter_rows(views, at, b))
 
     def local_branch(
-        self, obs: Observation, views: torch.Tensor, cands: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The current panorama's transformer: the STOP and "elsewhere" tokens and the candidates attend over
-        themselves and the 36 views; scores of STOP and "elsewhere" ``[B, 2]`` and of each candidate ``[B, K]``
-        (sets ``local_state``, the STOP token's output)."""
-        b, k = obs.cand_node.shape
-        dev = self.device
-        special = self.local_tokens.expand(b, -1, -1)
+        self, obs: Observation, rows: np.ndarray, views: torch.Tensor, cands: torch.Tensor,
+        words: tuple[torch.Tensor, torch.Tensor],
+    ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+        """The current panorama's transformer for the batch rows ``rows`` (``views [R, 36, H]``, ``cands
+        [R, K, H]``, the instruction's keys and values ``words``): the STOP and "elsewhere" tokens and the
+        candidates attend over themselves and the 36 views; scores of STOP and "elsewhere" ``[R, 2]`` and
+        of each candidate ``[R, K]`` (sets ``local_state``, the STOP token's output)."""
+        r, dev = len(rows), self.device
+        special = self.local_tokens.expand(r, -1, -1)
         x = torch.cat([special, cands + self.local_kind.weight[0]], dim=1)
         context = torch.cat([x, views + self.local_kind.weight[1]], dim=1)
         keys = torch.cat(
             [
-                torch.ones(b, 2, dtype=torch.bool, device=dev),
-                torch.from_numpy(obs.cand_mask).to(dev),
-                torch.ones(b, 36, dtype=torch.bool, device=dev),
+                torch.ones(r, 2, dtype=torch.bool, device=dev),
+                torch.from_numpy(obs.cand_mask[rows]).to(dev),
+                torch.ones(r, 36, dtype=torch.bool, device=dev),
             ],
             dim=1,
         )
-        x = self.local_layer(x, None, keys, self.word_keys()[0], self.ctx_mask, context)
+        x = self.local_layer(x, None, keys, words, self.ctx_mask[torch.from_numpy(rows).to(dev)], context)
         scores = self.local_score(x).squeeze(2)
         self.local_state = x[:, 0]
         return scores[:, :2], scores[:, 2:]
