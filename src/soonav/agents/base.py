@@ -111,6 +111,16 @@ def select_panoramas(
     return position[kept // 36] * 36 + kept % 36, col[chosen], val[chosen]
 
 
+def trace_active(steps: list[dict]) -> np.ndarray:
+    """``[T, B]`` bool: the (step, episode) pairs of a trace that acted (episodes not yet done)."""
+    return np.stack([step["active"] for step in steps])
+
+
+def scatter_rows(values: torch.Tensor, rows: torch.Tensor, count: int, fill: float = 0.0) -> torch.Tensor:
+    """``values [R, ...]`` placed at ``rows`` of a ``[count, ...]`` tensor of ``fill`` (gradients flow back)."""
+    return values.new_full((count, *values.shape[1:]), fill).index_copy(0, rows, values)
+
+
 def stack_padded(arrays: list[np.ndarray], fill: float = 0) -> np.ndarray:
     """Stack per-step arrays ``[B, n_t, ...]`` (leading dims may grow) into ``[T, B, max n, ...]``."""
     shape = [max(a.shape[i] for a in arrays) for i in range(arrays[0].ndim)]
@@ -258,8 +268,8 @@ class Agent(nn.Module):
         rec.entropies = list((-(logp.exp() * logp.clamp(min=-1e4)).sum(2)).unbind(0))
         rec.logits, rec.values = list(logits.unbind(0)), list(values.unbind(0))
         none = np.zeros((0, 0), dtype=np.int64)
-        rec.outputs = [StepOutput(z, none, s, views[t], v, e) for t, (z, s, v, e) in enumerate(
-            zip(rec.logits, states.unbind(0), rec.values, extras))]  # fmt: skip
+        rec.outputs = [StepOutput(z, none, s, w, v, e) for z, s, w, v, e in zip(
+            rec.logits, states.unbind(0), views.unbind(0), rec.values, extras)]  # fmt: skip
         if trace.stops and hasattr(self, "loc"):
             t, b, centres = (np.array(x) for x in zip(*trace.stops))
             ti, bi = torch.from_numpy(t).to(logp.device), torch.from_numpy(b).to(logp.device)
@@ -472,7 +482,9 @@ class LearnedAgent(Agent):
         angle4 = np.ascontiguousarray(obs.cand_feature[:, :, d : d + 4])
         sparse = sparse_panoramas(obs.pano_table, obs.pano_rows)
         if self.trace is not None:
-            self.trace.steps.append({"sparse": sparse, "cand_view": obs.cand_view, "angle4": angle4})
+            self.trace.steps.append(
+                {"sparse": sparse, "cand_view": obs.cand_view, "angle4": angle4, "active": ~obs.done}
+            )
         return (*sparse, angle4)
 
     def _encode(

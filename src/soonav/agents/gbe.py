@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from soonav.agents.base import LearnedAgent, StepOutput, Trace, stack_padded
+from soonav.agents.base import LearnedAgent, StepOutput, Trace, scatter_rows, stack_padded, trace_active
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
 from soonav.agents.graph_planner import GCN, GraphMemory, normalised_adjacency, replayed_features, snapshot
 from soonav.datasets.episode import Episode
@@ -46,20 +46,6 @@ def candidate_positions(obs: Observation) -> np.ndarray:
         [np.sin(heading) * np.cos(elevation), np.cos(heading) * np.cos(elevation), np.sin(elevation)], axis=2
     )
     return obs.position[:, None, :] + obs.cand_distance[:, :, None] * direction
-
-
-def trace_active(steps: list[dict], batch: int) -> np.ndarray:
-    """``[T, B]`` bool: the (step, episode) pairs of a trace that acted (the rows each step's graph update took)."""
-    active = np.zeros((len(steps), batch), dtype=bool)
-    for t, step in enumerate(steps):
-        if step["last"]:
-            active[t, step["last"][0]] = True
-    return active
-
-
-def scatter_rows(values: torch.Tensor, rows: torch.Tensor, count: int, fill: float = 0.0) -> torch.Tensor:
-    """``values [R, ...]`` placed at ``rows`` of a ``[count, ...]`` tensor of ``fill`` (gradients flow back)."""
-    return values.new_full((count, *values.shape[1:]), fill).index_copy(0, rows, values)
 
 
 @dataclass
@@ -174,7 +160,7 @@ class GBE(LearnedAgent):
         episode) pairs that acted are computed (an episode's steps after it ended hold -1e9 logits, value 0)."""
         steps, b, h, dev = trace.steps, len(self.episodes), self.config.hidden, self.device
         t_n = len(steps)
-        acted = trace_active(steps, b)  # [T, B]
+        acted = trace_active(steps)  # [T, B]
         picked = torch.from_numpy(np.flatnonzero(acted)).to(dev)  # R rows of the flat T B grid
         episode = picked % b
         views_r, cands_r = self.encode_replay(trace, acted)  # [R, 36, H], [R, K, H]
@@ -198,7 +184,7 @@ class GBE(LearnedAgent):
             torch.cat([graph, own], dim=2), (self.summary[None], torch.zeros_like(self.summary)[None]),
             [cell.weight_ih, cell.weight_hh, cell.bias_ih, cell.bias_hh], True, 1, 0.0, self.training, False, False,
         )[0]  # fmt: skip
-        state = self.cross(hs.reshape(t_n * b, h)[picked], self.ctx[episode], self.ctx_mask[episode])
+        state = self.cross.over_steps(hs, self.ctx, self.ctx_mask).reshape(t_n * b, h)[picked]
         travel = torch.from_numpy(stack_padded([s["travel"] for s in steps])).to(dev).view(t_n * b, n)[picked]
         frontier = torch.from_numpy(stack_padded([s["frontier"] for s in steps])).to(dev).view(t_n * b, n)[picked]
         current = torch.from_numpy(np.stack([s["current"] for s in steps])).to(dev).view(-1)[picked]

@@ -143,8 +143,7 @@ class GBEPaper(GBE):
             )[0]  # fmt: skip
         else:
             query = graph
-        ctx, ctx_mask = self.ctx.repeat(t_n, 1, 1), self.ctx_mask.repeat(t_n, 1)
-        state = self.cross(query.reshape(t_n * b, h), ctx, ctx_mask)
+        state = self.cross.over_steps(query, self.ctx, self.ctx_mask).reshape(t_n * b, h)
         n = feats.shape[1]
         travel = torch.from_numpy(stack_padded([s["travel"] for s in steps])).to(dev).view(t_n * b, n)
         frontier = torch.from_numpy(stack_padded([s["frontier"] for s in steps])).to(dev).view(t_n * b, n)

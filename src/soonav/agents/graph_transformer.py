@@ -30,9 +30,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from soonav.agents.base import LearnedAgent, StepOutput
+from soonav.agents.base import LearnedAgent, StepOutput, scatter_rows
 from soonav.agents.encoders import CandidateEncoder, WordGrounding
-from soonav.agents.gbe import candidate_positions, scatter_rows
+from soonav.agents.gbe import candidate_positions
 from soonav.agents.graph_planner import GraphMemory
 from soonav.agents.language import DIM, PretrainedText
 from soonav.agents.text import Vocab, instruction_text

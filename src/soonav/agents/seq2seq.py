@@ -22,7 +22,7 @@ import torch
 from torch import nn
 
 from soonav.agents.auxiliary import AuxiliaryTasks
-from soonav.agents.base import LearnedAgent, Rollout, StepOutput, Trace, stack_padded
+from soonav.agents.base import LearnedAgent, Rollout, StepOutput, Trace, scatter_rows, stack_padded, trace_active
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
 from soonav.agents.losses import imitation_loss
 from soonav.agents.speaker import SpeakerModel, SpeakerScorer, load_speaker
@@ -104,10 +104,15 @@ class Follower(LearnedAgent):
 
     def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, list[dict]]:
         """All steps: encodings, cross-modal attention and scores batched over time; only the attention
-        over the views (its query is the previous state) and the LSTM cell run step by step."""
+        over the views (its query is the previous state) and the LSTM cell run step by step. Views and
+        candidates are encoded where an episode acted only (zeros after it ended: outputs nothing reads)."""
         steps, b, h, dev = trace.steps, len(self.episodes), self.config.hidden, self.device
         t_n = len(steps)
-        views, cands = self.encode_replay(trace)  # [T, B, 36, H], [T, B, K, H]
+        acted = trace_active(steps)  # [T, B]
+        picked = torch.from_numpy(np.flatnonzero(acted)).to(dev)
+        views_r, cands_r = self.encode_replay(trace, acted)  # [R, 36, H], [R, K, H]
+        views = scatter_rows(views_r, picked, t_n * b).view(t_n, b, 36, h)
+        cands = scatter_rows(cands_r, picked, t_n * b).view(t_n, b, -1, h)
         cands = self.with_travel(cands, stack_padded([s["distance"] for s in steps]))
         with_stop = torch.cat([cands.new_zeros(t_n, b, 1, h), cands], 2)
         chosen = with_stop[
@@ -117,22 +122,26 @@ class Follower(LearnedAgent):
         ]
         mask = self.replay_mask("pool", cands[:, :, 0])
         hx, cx, prev, hs, pooled = self.summary, torch.zeros_like(self.summary), torch.zeros_like(self.summary), [], []
+        # per-step slices by unbind: one backward node for all steps (``x[t]`` in the loop would each add a
+        # zero-filled gradient of the whole [T, ...] tensor, quadratic in T)
+        views_t, chosen_t = views.unbind(0), chosen.unbind(0)
+        mask_t = mask.unbind(0) if mask is not None else None
         for t in range(t_n):
-            attended = self.views(views[t], hx)
-            attended = attended * mask[t] if mask is not None else attended
+            attended = self.views(views_t[t], hx)
+            attended = attended * mask_t[t] if mask_t is not None else attended
             hx, cx = self.cell(torch.cat([attended, prev], 1), (hx, cx))
             hs.append(hx)
             pooled.append(attended)
-            prev = chosen[t]
-        states = self.cross(torch.cat(hs), self.ctx.repeat(t_n, 1, 1), self.ctx_mask.repeat(t_n, 1))
+            prev = chosen_t[t]
+        states = self.cross.over_steps(torch.stack(hs), self.ctx, self.ctx_mask).view(t_n * b, h)
         k = cands.shape[2]
         cand_mask = torch.from_numpy(stack_padded([s["cand_view"] >= 0 for s in steps], False)).to(dev)
         here = self.stop_candidate(torch.cat(pooled))
         logits = self.scorer(states, cands.view(t_n * b, k, h), cand_mask.view(t_n * b, k), here).view(t_n, b, k + 1)
         values = self.value_head(states).view(t_n, b)
         extras = [
-            {"cands": cands[t], "h": hs[t], "chosen": chosen[t], "choice": trace.choices[t], "angle4": s["angle4"]}
-            for t, s in enumerate(steps)
+            {"cands": c, "h": hx, "chosen": ch, "choice": choice, "angle4": s["angle4"]}
+            for c, hx, ch, choice, s in zip(cands.unbind(0), hs, chosen_t, trace.choices, steps)
         ]
         return logits, values, states.view(t_n, b, h), views, extras
 

@@ -178,14 +178,14 @@ class SpeakerModel(nn.Module):
         views = self.drop(self.view(squash(path.pano)))  # [T, B, 36, H]
         action = torch.cat([squash(path.action[..., :d]), path.action[..., d:]], 2)
         acts = self.drop(self.action(action))  # [T, B, H]
-        t_n, b = path.mask.shape
+        b = path.mask.shape[1]
         h = views.new_zeros(b, views.shape[3])
         c = torch.zeros_like(h)
         states = []
-        for t in range(t_n):
-            attended = self.attn(h, views[t])[0]
-            h2, c2 = self.cell(torch.cat([attended, acts[t]], 1), (h, c))
-            m = path.mask[t][:, None]
+        # per-step slices by unbind, not x[t]: one backward node for all steps (see Follower.replay)
+        for view, act, m in zip(views.unbind(0), acts.unbind(0), path.mask[..., None].unbind(0)):
+            attended = self.attn(h, view)[0]
+            h2, c2 = self.cell(torch.cat([attended, act], 1), (h, c))
             h, c = torch.where(m, h2, h), torch.where(m, c2, c)
             states.append(h2)
         obj = self.drop(self.object(squash(path.target)))
