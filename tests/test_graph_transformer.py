@@ -200,7 +200,8 @@ def test_acting_rows_only_equal_every_row(setup, pretrained) -> None:
             paths = [t.path for t in agent.run(env, batch)]
         outputs[compact] = (paths, logits, done, loss.detach(), grads)
     (p1, l1, d1, loss1, g1), (p0, l0, d0, loss0, g0) = outputs[True], outputs[False]
-    assert p1 == p0 and len(l1) == len(l0) and sum(d.sum() for d in d1) > 6  # rows finish at different steps
+    assert p1 == p0 and len(l1) == len(l0) and all((a == b).all() for a, b in zip(d1, d0))
+    assert sum(d.sum() for d in d1) > 6  # rows finish at different steps
     for a, b, d in zip(l1, l0, d1):
         assert torch.allclose(a[~d], b[~d], atol=1e-5)
         assert (a[d] == -1e9).all()

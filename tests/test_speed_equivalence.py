@@ -19,7 +19,7 @@ import torch
 from test_training_fixtures import write_tiny_benchmark
 
 from soonav.agents import channel_words, make_agent
-from soonav.agents.encoders import ActionScorer, LanguageEncoder
+from soonav.agents.encoders import ActionScorer, CrossModalAttention, LanguageEncoder
 from soonav.agents.graph_planner import GCN, graph_output, normalised_adjacency
 from soonav.agents.text import build_vocab
 from soonav.config import AgentConfig, FeatureConfig
@@ -185,6 +185,20 @@ def test_local_gcn_read_out_and_split_scorer_equal_the_dense_forms() -> None:
     ).squeeze(2)
     dense = dense.masked_fill(~torch.cat([torch.ones(3, 1, dtype=torch.bool), mask], 1), -1e9)
     assert torch.allclose(scorer(state, cands, mask), dense, atol=TOL)
+
+
+def test_word_attention_over_all_steps_equals_the_per_step_one() -> None:
+    """The replays' cross-modal attention of every step's states at once (two matmuls over the shared words)
+    equals the per-step attention with the words repeated, padding words included."""
+    torch.manual_seed(0)
+    cross = CrossModalAttention(8)
+    states, ctx = torch.randn(5, 3, 8), torch.randn(3, 7, 8)
+    mask = torch.arange(7)[None, :] < torch.tensor([[7], [4], [1]])
+    per_step = torch.stack([cross(s, ctx, mask) for s in states])
+    assert torch.allclose(cross.over_steps(states, ctx, mask), per_step, atol=TOL)
+    attended, weights = cross.attn(states[0], ctx, mask)
+    assert torch.allclose(weights.sum(1), torch.ones(3)) and (weights[~mask] == 0).all()
+    assert torch.allclose(attended, torch.bmm(weights.unsqueeze(1), ctx).squeeze(1), atol=TOL)
 
 
 def test_compact_paths_equal_the_full_ones(setup) -> None:

@@ -140,8 +140,8 @@ class Follower(LearnedAgent):
         logits = self.scorer(states, cands.view(t_n * b, k, h), cand_mask.view(t_n * b, k), here).view(t_n, b, k + 1)
         values = self.value_head(states).view(t_n, b)
         extras = [
-            {"cands": c, "h": hx, "chosen": ch, "choice": choice, "angle4": s["angle4"]}
-            for c, hx, ch, choice, s in zip(cands.unbind(0), hs, chosen_t, trace.choices, steps)
+            {"cands": c, "h": h_t, "chosen": ch, "choice": choice, "angle4": s["angle4"]}
+            for c, h_t, ch, choice, s in zip(cands.unbind(0), hs, chosen_t, trace.choices, steps)
         ]
         return logits, values, states.view(t_n, b, h), views, extras
 
