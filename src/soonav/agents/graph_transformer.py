@@ -295,6 +295,7 @@ class GraphTransformer(LearnedAgent):
         rows = np.flatnonzero(~obs.done) if self.compact else np.arange(b)
         r, at = len(rows), torch.from_numpy(rows).to(dev)
         mine = torch.arange(r, device=dev)
+        ctx_mask = self.ctx_mask[at]  # the acting rows' word mask, for both branches
         views, cands = self.perceive(obs, rows)  # [R, 36, H], [R, K, H]
         own = self.views(views, self.summary[at])  # the attended panorama: the visited node's feature
         mem = self.memory
@@ -316,7 +317,7 @@ class GraphTransformer(LearnedAgent):
         nodes = feats + self.visited_emb(visited.long()) + self.travel_proj(torch.cat([t / 10.0, 1.0 / (1.0 + t)], 2))
 
         words = self.word_keys(rows)
-        local, cand_logits = self.local_branch(obs, rows, views, cands, words[0])
+        local, cand_logits = self.local_branch(obs, rows, views, cands, words[0], ctx_mask)
         # local scores in the graph's action space: a candidate's is its node's, the rest "elsewhere"
         cand_node = obs.cand_node[rows]
         cand_slots = np.where(cand_node >= 0, mem.slot_table[rows[:, None], np.maximum(cand_node, 0)], -1)
@@ -331,7 +332,7 @@ class GraphTransformer(LearnedAgent):
             keys = torch.cat([torch.ones(r, 1, dtype=torch.bool, device=dev), valid], dim=1)
             bias = self.graph_bias(metres, hops)
             for layer, layer_words in zip(self.global_layers, words[1:]):
-                x = layer(x, bias, keys, layer_words, self.ctx_mask[at])
+                x = layer(x, bias, keys, layer_words, ctx_mask)
             global_logits = self.global_score(x).squeeze(2)
             both = torch.cat([x[:, 0], local_state], dim=1)
             lam = torch.sigmoid(self.gate(both))
@@ -347,12 +348,12 @@ class GraphTransformer(LearnedAgent):
 
     def local_branch(
         self, obs: Observation, rows: np.ndarray, views: torch.Tensor, cands: torch.Tensor,
-        words: tuple[torch.Tensor, torch.Tensor],
+        words: tuple[torch.Tensor, torch.Tensor], ctx_mask: torch.Tensor,
     ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
         """The current panorama's transformer for the batch rows ``rows`` (``views [R, 36, H]``, ``cands
-        [R, K, H]``, the instruction's keys and values ``words``): the STOP and "elsewhere" tokens and the
-        candidates attend over themselves and the 36 views; scores of STOP and "elsewhere" ``[R, 2]`` and
-        of each candidate ``[R, K]`` (sets ``local_state``, the STOP token's output)."""
+        [R, K, H]``, the instruction's keys and values ``words`` and word mask ``ctx_mask [R, L]``): the STOP
+        and "elsewhere" tokens and the candidates attend over themselves and the 36 views; scores of STOP and
+        "elsewhere" ``[R, 2]`` and of each candidate ``[R, K]`` (sets ``local_state``, the STOP token's output)."""
         r, dev = len(rows), self.device
         special = self.local_tokens.expand(r, -1, -1)
         x = torch.cat([special, cands + self.local_kind.weight[0]], dim=1)
@@ -365,7 +366,7 @@ class GraphTransformer(LearnedAgent):
             ],
             dim=1,
         )
-        x = self.local_layer(x, None, keys, words, self.ctx_mask[torch.from_numpy(rows).to(dev)], context)
+        x = self.local_layer(x, None, keys, words, ctx_mask, context)
         scores = self.local_score(x).squeeze(2)
         self.local_state = x[:, 0]
         return scores[:, :2], scores[:, 2:]

@@ -116,8 +116,9 @@ BUDGETS = {
         speaker_iterations=900,
     ),
     # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split, the learning rate decayed (cosine)
-    # to 0. GBE trains at 24.8 episodes/s on fao-synth with the demo's weights (1.51x the 6a83043 code, 3fe6467);
-    # fao-reverie's longer episodes are slower (about 13 episodes/s before 24578f9; not re-timed since)
+    # to 0. GBE trains at 24.8 episodes/s on fao-synth with the demo's weights and idle cores (3fe6467; 1.66x the
+    # 6a83043 code at a5db812, the other core busy); fao-reverie's longer episodes are slower (about 13 episodes/s
+    # before 24578f9; not re-timed since)
     "full": Budget(
         "full",
         "default",
