@@ -6,7 +6,11 @@ the official metrics on the same episodes (``--episodes`` spread over the split,
 evaluation spreads them); intervals are the reports' bootstrap over objects, and every checkpoint is
 compared with the first (or ``--against`` an iteration) by a paired bootstrap (``separated``: its 95% interval excludes zero).
 
-    .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt... [--split val_unseen_house]
+A checkpoint may come from another run on the same benchmark (its own run folder, two levels up, gives the agent)
+and may carry evaluation-time overrides after ``@`` (``iter_1500.pt@agent.return_to_best_stop=false``); with either,
+the rows keep the command line's order and the first is the reference.
+
+    .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt[@key=value,...]... [--split val_unseen_house]
         [--episodes 3550] [--against ITERATION] [--out checkpoints.json]
 """
 
@@ -16,6 +20,7 @@ import argparse
 import time
 from pathlib import Path
 
+from soonav.config import apply_overrides
 from soonav.env import SoonEnv
 from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
 from soonav.evaluation.metrics import soon_score
@@ -28,16 +33,38 @@ from soonav.training.trainer import spread
 METRICS = {m: EPISODE_FIELDS[m] for m in ("SR", "SPL")}
 
 
-def score(run: Run, checkpoints: list[Path], split: str, episodes: int) -> list[dict]:
-    """Per checkpoint: its iteration, SR and SPL (%) with 95% intervals, TL, and the per-object values."""
-    bench = run.benchmark()
-    features = run.features(bench)
-    agent = run.agent("last", features)
-    env = SoonEnv(bench.graphs, features, run.config.env)
-    chosen = spread(bench.episodes(split), episodes)
-    items = {it.instr_id: it for it in bench.items(split)}
+def entry(text: str | Path, run_dir: Path) -> tuple[Path, Path, tuple[str, ...]]:
+    """A command-line checkpoint ``PATH[@key=value,...]``: its path, its run folder (the checkpoint's own when it
+    has a config, else ``run_dir``) and its overrides."""
+    path, _, sets = str(text).partition("@")
+    own = Path(path).resolve().parent.parent
+    return Path(path), own if (own / "config.json").exists() else run_dir, tuple(s for s in sets.split(",") if s)
+
+
+def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
+    """Per checkpoint (a path or ``PATH@key=value,...``; see :func:`entry`): its iteration, SR and SPL (%) with 95%
+    intervals, TL, and the per-object values, every one on the same episodes of ``split``."""
+    loaded: dict[tuple[Path, tuple[str, ...]], tuple] = {}
+    ids = None
     out = []
-    for path in checkpoints:
+    for text in checkpoints:
+        path, run_dir, sets = entry(text, run.dir)
+        key = (run_dir.resolve(), sets)
+        if key not in loaded:
+            other = run if run_dir.resolve() == run.dir.resolve() else Run.open(run_dir)
+            if sets:
+                apply_overrides(other.config, sets)
+            bench = other.benchmark()
+            features = other.features(bench)
+            agent = other.agent("last", features)
+            env = SoonEnv(bench.graphs, features, other.config.env)
+            chosen = spread(bench.episodes(split), episodes)
+            loaded[key] = (bench, agent, env, chosen, {it.instr_id: it for it in bench.items(split)})
+        bench, agent, env, chosen, items = loaded[key]
+        these = [ep.episode_id for ep in chosen]
+        if ids is not None and these != ids:
+            raise SystemExit(f"{text}: its run's benchmark gives other {split} episodes than the first checkpoint's")
+        ids = these
         state = load_checkpoint(path)
         agent.load_state_dict(state["model"])
         start = time.perf_counter()
@@ -50,14 +77,14 @@ def score(run: Run, checkpoints: list[Path], split: str, episodes: int) -> list[
             lengths.append(float(s.trajectory_length))
             for metric, field in METRICS.items():
                 values[metric].setdefault(object_key(item), []).append(100.0 * float(getattr(s, field)))
-        row = {"checkpoint": str(path), "iteration": int(state["step"]), "episodes": len(trajectories)}
+        row = {"checkpoint": str(text), "iteration": int(state["step"]), "episodes": len(trajectories)}
         for metric, by_object in values.items():
             flat = [v for vs in by_object.values() for v in vs]
             row[metric] = {"mean": sum(flat) / len(flat), "ci95": list(bootstrap_ci(by_object))}
         row["TL"] = sum(lengths) / len(lengths)
         row["values"] = values
         print(
-            f"iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
+            f"{text}: iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
             f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  TL {row['TL']:6.1f} m  "
             f"({time.perf_counter() - start:.0f} s)",
             flush=True,
@@ -74,7 +101,7 @@ def fmt(ci: list[float]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path)
-    parser.add_argument("checkpoints", nargs="+", type=Path)
+    parser.add_argument("checkpoints", nargs="+", help="checkpoint paths, each optionally @key=value,...")
     parser.add_argument("--split", default="val_unseen_house")
     parser.add_argument("--episodes", type=int, default=0, help="episodes spread over the split (0: every one)")
     parser.add_argument(
@@ -82,7 +109,9 @@ def main() -> None:
     )
     parser.add_argument("--out", type=Path, default=None, help="write the rows and differences as JSON")
     args = parser.parse_args()
-    rows = sorted(score(Run.open(args.run), args.checkpoints, args.split, args.episodes), key=lambda r: r["iteration"])
+    rows = score(Run.open(args.run), args.checkpoints, args.split, args.episodes)
+    if not any("@" in str(c) or entry(c, args.run)[1].resolve() != args.run.resolve() for c in args.checkpoints):
+        rows.sort(key=lambda r: r["iteration"])  # one run's checkpoints: in training order
     first = rows[0] if args.against is None else next((r for r in rows if r["iteration"] == args.against), None)
     if first is None:
         parser.error(f"no checkpoint of iteration {args.against} among {[r['iteration'] for r in rows]}")
@@ -91,8 +120,9 @@ def main() -> None:
         for metric in METRICS:
             d = paired_difference_ci(row["values"][metric], first["values"][metric])
             diffs.append({"iteration": row["iteration"], "against": first["iteration"], "metric": metric, **d})
+            diffs[-1].update(checkpoint=row["checkpoint"], reference=first["checkpoint"])
             print(
-                f"{metric} at {row['iteration']} minus at {first['iteration']}: {d['difference']:+.1f} "
+                f"{metric} {row['checkpoint']} minus {first['checkpoint']}: {d['difference']:+.1f} "
                 f"[{d['ci95'][0]:+.1f}, {d['ci95'][1]:+.1f}] ({'separated' if d['separated'] else 'not separated'})"
             )
     if args.out:

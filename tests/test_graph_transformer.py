@@ -206,3 +206,76 @@ def test_acting_rows_only_equal_every_row(setup, pretrained) -> None:
         assert torch.allclose(a[~d], b[~d], atol=1e-5)
         assert (a[d] == -1e9).all()
     assert torch.allclose(loss1, loss0, atol=1e-5) and torch.allclose(g1, g0, atol=1e-5)
+
+
+def test_greedy_episodes_end_at_the_visited_node_with_the_best_stop_probability(setup) -> None:
+    """DUET's end of an episode (``agent.return_to_best_stop``): on STOP, or at the last decision, the agent walks
+    to the visited node whose latest STOP probability is highest and stops there, pointing as it did from there.
+    Without the flag it ends where it chose to; with it the same decisions come first (the same model), so the
+    reference rebuilds each agent's scores from the probabilities and directions the plain run computed."""
+    _, env, episodes, _ = setup
+    agent = _agent(setup, pretrained_language=False)
+    agent.eval()
+    batch = episodes[:16]
+    seen: list[list] = []  # per step: nodes, done flags, STOP probabilities, located directions
+    step, locate = agent.step, agent.locate
+
+    def recording_step(obs):
+        out = step(obs)
+        seen.append([obs.node.copy(), obs.done.copy(), torch.softmax(out.logits, 1)[:, 0].numpy(), None])
+        return out
+
+    def recording_locate(out):
+        seen[-1][3] = locate(out).copy()
+        return seen[-1][3]
+
+    agent.step, agent.locate = recording_step, recording_locate
+    assert agent.config.return_to_best_stop is None and agent.returns_to_best_stop  # DUET's rule by default
+    agent.config.return_to_best_stop = False
+    plain = agent.run(env, batch)
+    plain_steps, seen = seen, []
+    agent.config.return_to_best_stop = None
+    settled = agent.run(env, batch)
+    returned = 0
+    for b, (p, t) in enumerate(zip(plain, settled)):
+        ids = env.graph(b).viewpoints
+        decided = [(int(n[b]), float(s[b]), d[b]) for n, done, s, d in plain_steps if not done[b]]
+        truncated = len(decided) == env.config.max_steps
+        assert truncated or ids[decided[-1][0]] == p.path[-1]  # without the flag: it stops where it chose to
+        scores: dict[int, tuple[float, np.ndarray]] = {}
+        for node, p_stop, direction in decided:
+            scores[node] = (p_stop, direction)  # the latest visit's
+        best = max(scores, key=lambda node: scores[node][0])
+        walked = [int(n[b]) for n, done, _, _ in seen if not done[b]]
+        assert walked[: len(decided)] == [node for node, _, _ in decided]  # the same decisions until the last
+        assert len(walked) <= len(decided) + 1  # at most one more: the STOP at the best node
+        assert t.path[-1] == ids[best]
+        assert np.allclose([t.obj_heading, t.obj_elevation], scores[best][1])
+        returned += t.path[-1] != p.path[-1]
+    assert 0 < returned < len(batch)  # some walked back, some stopped at their best node
+    # training rollouts stop where they choose to: the rule is the greedy rollout's
+    torch.manual_seed(0)
+    agent.config.return_to_best_stop = True
+    with torch.no_grad():
+        sampled = agent.rollout(env, batch, "sample").trajectories
+    torch.manual_seed(0)
+    agent.config.return_to_best_stop = False
+    with torch.no_grad():
+        assert agent.rollout(env, batch, "sample").trajectories == sampled
+
+
+def test_the_other_agents_keep_their_papers_end_unless_asked(setup) -> None:
+    """GBE (like every agent but the graph transformer) stops where it chooses by default; with
+    ``agent.return_to_best_stop=true`` it ends at a visited node with its best STOP probability."""
+    features, env, episodes, vocab = setup
+    torch.manual_seed(0)
+    gbe = make_agent("gbe", AgentConfig(hidden=32, dropout=0.0), vocab, features.dim, env.config.angle_dim)
+    gbe.eval()
+    assert not gbe.returns_to_best_stop
+    default = gbe.run(env, episodes[:16])
+    gbe.config.return_to_best_stop = False
+    assert gbe.run(env, episodes[:16]) == default
+    gbe.config.return_to_best_stop = True
+    settled = gbe.run(env, episodes[:16])
+    assert [t.path[0] for t in settled] == [t.path[0] for t in default]
+    assert settled != default

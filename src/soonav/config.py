@@ -85,6 +85,10 @@ class AgentConfig:
     pretrained_language: bool = True  # graph_transformer: frozen MiniLM words and names (off: learned embeddings)
     heads: int = 4  # graph_transformer: attention heads (agent.hidden must be a multiple)
     graph_layers: int = 2  # graph_transformer: layers of the global branch
+    #: greedy rollouts (DUET's end of an episode): on STOP or at the last decision, walk back to the visited node
+    #: whose latest STOP probability is highest and stop there, pointing as it did from there. None: the agent's
+    #: own (the graph transformer's is on, as DUET's; every other agent's off, as in its paper)
+    return_to_best_stop: bool | None = None
 
 
 @dataclass

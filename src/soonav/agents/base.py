@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from soonav.agents.best_stop import BestStop
 from soonav.agents.encoders import (
     LanguageEncoder,
     LocalisationHead,
@@ -224,6 +225,10 @@ class Agent(nn.Module):
         """Greedy trajectories (evaluation and prediction)."""
         return self.rollout(env, episodes, "greedy").trajectories
 
+    #: ``agent.return_to_best_stop`` when the config leaves it unset (None): whether greedy episodes end at the
+    #: visited node with the best STOP probability (:mod:`soonav.agents.best_stop`).
+    returns_to_best_stop = False
+
     # --- the shared rollout ---------------------------------------------------------------
     #: Whether training rollouts run without gradients and are then replayed batched over time.
     replays = False
@@ -283,6 +288,9 @@ class Agent(nn.Module):
         rows = np.arange(len(episodes))
         terminated = np.zeros(len(episodes), dtype=bool)
         loc_losses, hops = [], []
+        returns = getattr(self.config, "return_to_best_stop", None)
+        returns = self.returns_to_best_stop if returns is None else returns
+        best_stop = BestStop(len(episodes)) if mode == "greedy" and returns else None
         lean = (
             self.lean and trace is not None and mode == "teacher" and teacher is not None and hasattr(self, "lean_step")
         )
@@ -311,6 +319,10 @@ class Agent(nn.Module):
                 points = hasattr(self, "loc") or self.points
                 direction = self.locate(out) if points and trace is None else None  # not a training input
             nodes = np.where(active, action_nodes[rows, choice], STOP)
+            if best_stop is not None and out is not None:
+                p_stop = torch.softmax(out.logits.detach(), 1)[:, 0].cpu().numpy()
+                last = obs.steps >= env.config.max_steps - 1
+                nodes, direction = best_stop.settle(obs, p_stop, nodes, direction, last)
             if mode != "greedy" and hasattr(self, "loc"):
                 stopping = active & (nodes == STOP)
                 if trace is not None:

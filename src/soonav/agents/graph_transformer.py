@@ -176,6 +176,7 @@ class GraphTransformer(LearnedAgent):
     #: ``T * B`` decisions) measured 0.84x the per-step rollout's episodes/s and twice its peak memory here
     #: (fao-synth, batch 16, one thread): every step's graph is padded to the last step's size.
     replays = False
+    returns_to_best_stop = True  # DUET's end of a greedy episode
     #: Whether a step computes the acting agents' rows only (a finished episode's later steps are half the
     #: rows of a training batch's rollouts); False computes every row, the same values where they act.
     compact = True

@@ -267,14 +267,17 @@ GE_TEACHER = Recipe(
 
 GRAPH_TRANSFORMER_ABLATION = Recipe(
     name="graph-transformer-ablation",
-    title="Graph transformer (beyond the paper) beside GBE, without its global branch, without the pretrained language"
-    " (SR / SPL / SFPL, %)",
+    title="Graph transformer (beyond the paper) beside GBE, without its global branch, without the pretrained language,"
+    " without DUET's return to the best STOP (SR / SPL / SFPL, %)",
     variants=(
         Variant("GBE", "gbe"),
         Variant("Graph transformer", "graph_transformer", beyond_paper=True),
         Variant("w/o global branch", "graph_transformer", ("agent.global_branch=false",), beyond_paper=True),
         Variant(
             "w/o pretrained language", "graph_transformer", ("agent.pretrained_language=false",), beyond_paper=True
+        ),
+        Variant(
+            "w/o return to the best STOP", "graph_transformer", ("agent.return_to_best_stop=false",), beyond_paper=True
         ),
     ),
     splits=("val_unseen_house", "test"),
@@ -283,6 +286,7 @@ GRAPH_TRANSFORMER_ABLATION = Recipe(
         ("Graph transformer", "GBE"),
         ("Graph transformer", "w/o global branch"),
         ("Graph transformer", "w/o pretrained language"),
+        ("Graph transformer", "w/o return to the best STOP"),
     ),
 )
 

@@ -112,6 +112,9 @@ NEUTRAL_ADDITIONS = {
     ("train", "lr_schedule"): "constant",
     ("train", "lr_warmup"): 0,
     ("train", "keep_every"): 0,
+    # greedy episodes' end (evaluation only: the weights train as before). None is each agent's own, so no finished
+    # run is renamed; a graph transformer run finished before 2026-12-17 was evaluated without it.
+    ("agent", "return_to_best_stop"): None,
 }
 
 
