@@ -51,9 +51,9 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         path, run_dir, sets = entry(text, run.dir)
         key = (run_dir.resolve(), sets)
         if key not in loaded:
-            other = run if run_dir.resolve() == run.dir.resolve() else Run.open(run_dir)
-            if sets:
-                apply_overrides(other.config, sets)
+            same = run_dir.resolve() == run.dir.resolve() and not sets
+            other = run if same else Run.open(run_dir)  # its own config: overrides apply in place
+            apply_overrides(other.config, sets)
             bench = other.benchmark()
             features = other.features(bench)
             agent = other.agent("last", features)

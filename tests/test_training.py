@@ -364,13 +364,15 @@ def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path
     assert rows[0]["SR"]["ci95"][0] <= rows[0]["SR"]["mean"] <= rows[0]["SR"]["ci95"][1]
     same = paired_difference_ci(rows[0]["values"]["SR"], rows[0]["values"]["SR"])
     assert same["difference"] == 0.0 and not same["separated"]
-    # evaluation-time overrides after "@": GBE's default end is off, so "=false" scores the same; the rule runs
-    plain, off, on = checkpoints.score(
+    # evaluation-time overrides after "@": GBE's default end is off, so "=false" scores the same; "=true" changes
+    # the paths, and an override stays with its own entry (the plain checkpoint after it scores as before)
+    on, plain, off = checkpoints.score(
         Run.open(out),
-        [best, f"{best}@agent.return_to_best_stop=false", f"{best}@agent.return_to_best_stop=true"],
+        [f"{best}@agent.return_to_best_stop=true", best, f"{best}@agent.return_to_best_stop=false"],
         "val_unseen_house",
         0,
     )
-    assert off["values"] == plain["values"] and on["episodes"] == plain["episodes"]
+    assert plain["values"] == rows[0]["values"] and off["values"] == plain["values"]
+    assert on["episodes"] == plain["episodes"] and on["TL"] != plain["TL"]
     with pytest.raises(ConfigError, match="unknown config key"):
         checkpoints.score(Run.open(out), [f"{best}@agent.no_such_key=1"], "val_unseen_house", 0)
