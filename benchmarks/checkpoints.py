@@ -10,6 +10,11 @@ A checkpoint may come from another run on the same benchmark (its own run folder
 and may carry evaluation-time overrides after ``@`` (``iter_1500.pt@agent.return_to_best_stop=false``); with either,
 the rows keep the command line's order and the first is the reference.
 
+Each row also splits SR into search and recognition (``StopRecord``): ``reached``, the episodes whose agent made a
+decision on a success viewpoint; ``picked``, of those, the episodes whose highest STOP probability among the
+visited nodes was on one (what DUET's end of an episode stops on); ``AUC``, within an episode, the chance that a
+visited success node's STOP probability beats a visited other node's. Intervals resample objects.
+
     .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt[@key=value,...]... [--split val_unseen_house]
         [--episodes 3550] [--against ITERATION] [--out checkpoints.json]
 """
@@ -18,10 +23,16 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
+import numpy as np
+import torch
+
+from soonav.agents.base import Agent
 from soonav.config import apply_overrides
-from soonav.env import SoonEnv
+from soonav.env import Observation, SoonEnv
 from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
 from soonav.evaluation.metrics import soon_score
 from soonav.experiments.report import EPISODE_FIELDS, object_key
@@ -31,6 +42,52 @@ from soonav.training.run import Run, run_agent
 from soonav.training.trainer import spread
 
 METRICS = {m: EPISODE_FIELDS[m] for m in ("SR", "SPL")}
+
+
+class StopRecord:
+    """Per greedy episode, the STOP probability of the agent's latest decision at each node it decided on, and
+    whether that node is a success (the official rule, :meth:`SoonEnv.success`)."""
+
+    def __init__(self, env: SoonEnv):
+        self.env = env
+        self.nodes: dict[str, dict[int, tuple[float, bool]]] = {}
+
+    @contextmanager
+    def watching(self, agent: Agent) -> Iterator[None]:
+        """Record every decision ``agent`` makes in ``self.env`` while the block runs."""
+        original = agent.step
+
+        def step(obs: Observation):
+            out = original(obs)
+            if out.logits is not None:
+                p_stop = torch.softmax(out.logits.detach().float(), 1)[:, 0].cpu().numpy()
+                hit = self.env.success()
+                for b in np.flatnonzero(~obs.done):
+                    seen = self.nodes.setdefault(obs.episodes[b].episode_id, {})
+                    seen[int(obs.node[b])] = (float(p_stop[b]), bool(hit[b]))
+            return out
+
+        agent.step = step  # an instance attribute shadows the method
+        try:
+            yield
+        finally:
+            del agent.step
+
+    def episode(self, episode_id: str) -> dict[str, float]:
+        """``reached`` (1/0), and where defined ``picked`` (1/0) and ``AUC`` (ties count a half), of one episode."""
+        nodes = list(self.nodes.get(episode_id, {}).values())
+        hits = [p for p, hit in nodes if hit]
+        out = {"reached": float(bool(hits))}
+        if hits:
+            out["picked"] = float(max(nodes, key=lambda n: n[0])[1])  # the first visited among equals
+            others = [p for p, hit in nodes if not hit]
+            if others:
+                a, b = np.array(hits)[:, None], np.array(others)[None, :]
+                out["AUC"] = float(((a > b) + 0.5 * (a == b)).mean())
+        return out
+
+
+RECOGNITION = ("reached", "picked", "AUC")
 
 
 def entry(text: str | Path, run_dir: Path) -> tuple[Path, Path, tuple[str, ...]]:
@@ -68,7 +125,14 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         state = load_checkpoint(path)
         agent.load_state_dict(state["model"])
         start = time.perf_counter()
-        trajectories = run_agent(agent, env, chosen, 64)
+        record = StopRecord(env)
+        with record.watching(agent):
+            trajectories = run_agent(agent, env, chosen, 64)
+        by_episode = {ep.episode_id: record.episode(ep.episode_id) for ep in chosen}
+        recognition: dict[str, dict[tuple, list[float]]] = {m: {} for m in RECOGNITION}
+        for ep in chosen:
+            for metric, value in by_episode[ep.episode_id].items():
+                recognition[metric].setdefault(object_key(items[ep.item_id]), []).append(100.0 * value)
         values: dict[str, dict[tuple, list[float]]] = {m: {} for m in METRICS}
         lengths = []
         for t in trajectories:
@@ -82,11 +146,16 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
             flat = [v for vs in by_object.values() for v in vs]
             row[metric] = {"mean": sum(flat) / len(flat), "ci95": list(bootstrap_ci(by_object))}
         row["TL"] = sum(lengths) / len(lengths)
+        for metric, by_object in recognition.items():
+            flat = [v for vs in by_object.values() for v in vs]
+            mean = sum(flat) / len(flat) if flat else float("nan")
+            row[metric] = {"mean": mean, "ci95": list(bootstrap_ci(by_object)), "episodes": len(flat)}
         row["values"] = values
         print(
             f"{text}: iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
             f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  TL {row['TL']:6.1f} m  "
-            f"({time.perf_counter() - start:.0f} s)",
+            f"({time.perf_counter() - start:.0f} s)\n    "
+            + "  ".join(f"{m} {row[m]['mean']:5.1f} {fmt(row[m]['ci95'])} ({row[m]['episodes']})" for m in RECOGNITION),
             flush=True,
         )
         out.append(row)

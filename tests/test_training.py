@@ -376,3 +376,30 @@ def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path
     assert on["episodes"] == plain["episodes"] and on["TL"] != plain["TL"]
     with pytest.raises(ConfigError, match="unknown config key"):
         checkpoints.score(Run.open(out), [f"{best}@agent.no_such_key=1"], "val_unseen_house", 0)
+    # search and recognition: every episode made a decision at its start; picked and AUC only where defined
+    for metric in checkpoints.RECOGNITION:
+        assert 0.0 <= rows[0][metric]["mean"] <= 100.0 or rows[0][metric]["episodes"] == 0
+    assert rows[0]["reached"]["episodes"] == table["count"]
+    assert rows[0]["picked"]["episodes"] == round(rows[0]["reached"]["mean"] * table["count"] / 100)
+
+
+def test_stop_record_splits_success_into_reaching_and_picking() -> None:
+    """``picked`` is whether the highest STOP probability among the visited nodes is on a success node (the first
+    visited among equals), ``AUC`` compares success nodes with the others within the episode, ties a half."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import checkpoints  # noqa: PLC0415
+
+    record = checkpoints.StopRecord(env=None)
+    record.nodes = {
+        "missed": {0: (0.9, False), 1: (0.1, False)},
+        "wrong": {0: (0.2, False), 3: (0.6, True), 4: (0.7, False), 5: (0.2, True)},
+        "tie": {2: (0.5, True), 7: (0.5, False)},
+        "only": {2: (0.3, True)},
+    }
+    assert record.episode("missed") == {"reached": 0.0}
+    assert record.episode("wrong") == {"reached": 1.0, "picked": 0.0, "AUC": (1 + 0 + 0.5 + 0) / 4}
+    assert record.episode("tie") == {"reached": 1.0, "picked": 1.0, "AUC": 0.5}
+    assert record.episode("only") == {"reached": 1.0, "picked": 1.0}
+    assert record.episode("never ran") == {"reached": 0.0}
