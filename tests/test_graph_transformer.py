@@ -118,6 +118,28 @@ def test_name_embeddings_put_couch_and_sofa_together() -> None:
     assert tokens.ndim == 2 and tokens.shape[1] == 384
 
 
+@needs_minilm
+def test_name_matches_are_each_texts_best_word_cosine() -> None:
+    """Batched over the texts' new words and cached per word, a text's row is still the best cosine of each name
+    with any of its own words (its words encoded alone), whatever the call it comes in."""
+    from soonav.agents.language import PretrainedText
+    from soonav.agents.text import tokenize
+
+    text = PretrainedText()
+    names = text.phrases(["sofa", "refrigerator", "bathtub", "bedroom", ""])
+    texts = ["a grey couch by the window", "the fridge in the kitchen", "42", "the couch near the tub upstairs"]
+    got = text.matches(texts[:2], names)
+    got = np.concatenate([got, text.matches(texts[2:] + texts[:1], names, key=0)[:2]])
+    for row, sentence in zip(got, texts):
+        words = [w for w in dict.fromkeys(tokenize(sentence)) if w.isalpha()]
+        want = (text.phrases(words) @ names.T).max(0) if words else np.zeros(len(names))
+        assert np.allclose(row, want, atol=1e-6)
+    assert np.allclose(got[2], 0.0)  # no word: no match
+    assert text.matches([], names).shape == (0, len(names))
+    other = text.matches(texts[:1], names[:2], key=1)  # another name table: its own rows
+    assert other.shape == (1, 2) and np.allclose(other[0], got[0, :2], atol=1e-6)
+
+
 def test_explored_paths_are_shortest_over_explored_edges() -> None:
     mem = GraphMemory(1, 4)
     paths = ExploredPaths(1)

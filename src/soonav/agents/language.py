@@ -55,6 +55,7 @@ class PretrainedText:
         self._tokens: dict[str, torch.Tensor] = {}
         self._phrases: dict[str, np.ndarray] = {}
         self._matches: dict[tuple[int, str], np.ndarray] = {}
+        self._word_rows: dict[tuple[int, str], np.ndarray] = {}  # a word's cosines with a name table's rows
 
     @torch.no_grad()
     def tokens(self, texts: Sequence[str]) -> list[torch.Tensor]:
@@ -78,13 +79,21 @@ class PretrainedText:
 
     def matches(self, texts: Sequence[str], names: np.ndarray, key: int = 0) -> np.ndarray:
         """``[B, D]``: per text, each name's best cosine with any of the text's words (``names [D, DIM]``
-        unit rows, zero rows for no name: 0); ``key`` tells name tables apart in the cache."""
-        out = np.zeros((len(texts), len(names)), dtype=np.float32)
-        for b, text in enumerate(texts):
-            hit = self._matches.get((key, text))
-            if hit is None:
-                words = [w for w in dict.fromkeys(tokenize(text)) if w.isalpha()]
-                hit = (self.phrases(words) @ names.T).max(0) if words else np.zeros(len(names), np.float32)
-                self._matches[(key, text)] = hit = hit.astype(np.float32)
-            out[b] = hit
-        return out
+        unit rows, zero rows for no name: 0); ``key`` tells name tables apart in the cache.
+
+        Every word's row of cosines is kept, and the words no earlier call met are encoded together, one
+        MiniLM call for the batch: a call per text cost tens of milliseconds, paid by most new instructions
+        (a rare word is enough)."""
+        todo = [t for t in dict.fromkeys(texts) if (key, t) not in self._matches]
+        if todo:
+            words_of = {t: [w for w in dict.fromkeys(tokenize(t)) if w.isalpha()] for t in todo}
+            new = list(dict.fromkeys(w for ws in words_of.values() for w in ws if (key, w) not in self._word_rows))
+            if new:
+                rows = (self.phrases(new) @ names.T).astype(np.float32)
+                self._word_rows.update(zip(((key, w) for w in new), rows))
+            for text, words in words_of.items():
+                hit = np.max([self._word_rows[(key, w)] for w in words], axis=0) if words else None
+                self._matches[(key, text)] = np.zeros(len(names), np.float32) if hit is None else hit
+        if not texts:
+            return np.zeros((0, len(names)), dtype=np.float32)
+        return np.stack([self._matches[(key, t)] for t in texts])
