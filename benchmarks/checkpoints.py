@@ -28,9 +28,9 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from soonav.agents.base import Agent
+from soonav.agents.best_stop import stop_probability
 from soonav.config import apply_overrides
 from soonav.env import Observation, SoonEnv
 from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
@@ -60,7 +60,7 @@ class StopRecord:
         def step(obs: Observation):
             out = original(obs)
             if out.logits is not None:
-                p_stop = torch.softmax(out.logits.detach().float(), 1)[:, 0].cpu().numpy()
+                p_stop = stop_probability(out.logits)
                 hit = self.env.success()
                 for b in np.flatnonzero(~obs.done):
                     seen = self.nodes.setdefault(obs.episodes[b].episode_id, {})

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from soonav.agents.best_stop import BestStop
+from soonav.agents.best_stop import BestStop, stop_probability
 from soonav.agents.encoders import (
     LanguageEncoder,
     LocalisationHead,
@@ -320,7 +320,7 @@ class Agent(nn.Module):
                 direction = self.locate(out) if points and trace is None else None  # not a training input
             nodes = np.where(active, action_nodes[rows, choice], STOP)
             if best_stop is not None and out is not None:
-                p_stop = torch.softmax(out.logits.detach(), 1)[:, 0].cpu().numpy()
+                p_stop = stop_probability(out.logits)
                 last = obs.steps >= env.config.max_steps - 1
                 nodes, direction = best_stop.settle(obs, p_stop, nodes, direction, last)
             if mode != "greedy" and hasattr(self, "loc"):

@@ -9,8 +9,14 @@ own scores is read: no target reaches it.
 from __future__ import annotations
 
 import numpy as np
+import torch
 
 from soonav.env import STOP, Observation
+
+
+def stop_probability(logits: torch.Tensor) -> np.ndarray:
+    """Each row's STOP probability ``[B]`` (the softmax of a step's logits, STOP first)."""
+    return torch.softmax(logits.detach().float(), 1)[:, 0].cpu().numpy()
 
 
 class BestStop:
