@@ -26,12 +26,15 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from soonav.agents.base import Agent
 from soonav.agents.best_stop import stop_probability
 from soonav.config import apply_overrides
+from soonav.data.benchmark import Benchmark
+from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
 from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
 from soonav.evaluation.metrics import soon_score
@@ -44,13 +47,23 @@ from soonav.training.trainer import spread
 METRICS = {m: EPISODE_FIELDS[m] for m in ("SR", "SPL")}
 
 
+class Decision(NamedTuple):
+    """One greedy decision: the node it was made at, its STOP probability, whether the node is a success."""
+
+    node: int
+    p_stop: float
+    success: bool
+
+
 class StopRecord:
-    """Per greedy episode, the STOP probability of the agent's latest decision at each node it decided on, and
-    whether that node is a success (the official rule, :meth:`SoonEnv.success`)."""
+    """Per greedy episode, every decision in order (``decisions``) and the STOP probability of the agent's latest
+    decision at each node it decided on (``nodes``), with whether that node is a success (the official rule,
+    :meth:`SoonEnv.success`)."""
 
     def __init__(self, env: SoonEnv):
         self.env = env
         self.nodes: dict[str, dict[int, tuple[float, bool]]] = {}
+        self.decisions: dict[str, list[Decision]] = {}
 
     @contextmanager
     def watching(self, agent: Agent) -> Iterator[None]:
@@ -63,8 +76,12 @@ class StopRecord:
                 p_stop = stop_probability(out.logits)
                 hit = self.env.success()
                 for b in np.flatnonzero(~obs.done):
-                    seen = self.nodes.setdefault(obs.episodes[b].episode_id, {})
-                    seen[int(obs.node[b])] = (float(p_stop[b]), bool(hit[b]))
+                    key, decision = (
+                        obs.episodes[b].episode_id,
+                        Decision(int(obs.node[b]), float(p_stop[b]), bool(hit[b])),
+                    )
+                    self.nodes.setdefault(key, {})[decision.node] = (decision.p_stop, decision.success)
+                    self.decisions.setdefault(key, []).append(decision)
             return out
 
         agent.step = step  # an instance attribute shadows the method
@@ -98,25 +115,42 @@ def entry(text: str | Path, run_dir: Path) -> tuple[Path, Path, tuple[str, ...]]
     return Path(path), own if (own / "config.json").exists() else run_dir, tuple(s for s in sets.split(",") if s)
 
 
+class Loaded(NamedTuple):
+    """What scoring a checkpoint needs: its run's benchmark, agent (weights still to load), environment, the chosen
+    episodes of the split and the split's items by instruction id."""
+
+    bench: Benchmark
+    agent: Agent
+    env: SoonEnv
+    episodes: list[Episode]
+    items: dict
+
+
+def load(run: Run, run_dir: Path, sets: tuple[str, ...], split: str, episodes: int) -> Loaded:
+    """The benchmark, agent and environment of ``run_dir`` (``run`` itself when it is that folder and ``sets`` is
+    empty; else opened with ``sets`` applied to its own config) and ``episodes`` spread over ``split`` (0: all)."""
+    same = run_dir.resolve() == run.dir.resolve() and not sets
+    other = run if same else Run.open(run_dir)  # its own config: overrides apply in place
+    apply_overrides(other.config, sets)
+    bench = other.benchmark()
+    features = other.features(bench)
+    agent = other.agent("last", features)
+    env = SoonEnv(bench.graphs, features, other.config.env)
+    chosen = spread(bench.episodes(split), episodes)
+    return Loaded(bench, agent, env, chosen, {it.instr_id: it for it in bench.items(split)})
+
+
 def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
     """Per checkpoint (a path or ``PATH@key=value,...``; see :func:`entry`): its iteration, SR and SPL (%) with 95%
     intervals, TL, and the per-object values, every one on the same episodes of ``split``."""
-    loaded: dict[tuple[Path, tuple[str, ...]], tuple] = {}
+    loaded: dict[tuple[Path, tuple[str, ...]], Loaded] = {}
     ids = None
     out = []
     for text in checkpoints:
         path, run_dir, sets = entry(text, run.dir)
         key = (run_dir.resolve(), sets)
         if key not in loaded:
-            same = run_dir.resolve() == run.dir.resolve() and not sets
-            other = run if same else Run.open(run_dir)  # its own config: overrides apply in place
-            apply_overrides(other.config, sets)
-            bench = other.benchmark()
-            features = other.features(bench)
-            agent = other.agent("last", features)
-            env = SoonEnv(bench.graphs, features, other.config.env)
-            chosen = spread(bench.episodes(split), episodes)
-            loaded[key] = (bench, agent, env, chosen, {it.instr_id: it for it in bench.items(split)})
+            loaded[key] = load(run, run_dir, sets, split, episodes)
         bench, agent, env, chosen, items = loaded[key]
         these = [ep.episode_id for ep in chosen]
         if ids is not None and these != ids:
@@ -142,9 +176,7 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
             for metric, field in METRICS.items():
                 values[metric].setdefault(object_key(item), []).append(100.0 * float(getattr(s, field)))
         row = {"checkpoint": str(text), "iteration": int(state["step"]), "episodes": len(trajectories)}
-        for metric, by_object in values.items():
-            flat = [v for vs in by_object.values() for v in vs]
-            row[metric] = {"mean": sum(flat) / len(flat), "ci95": list(bootstrap_ci(by_object))}
+        row.update(summarise(values))
         row["TL"] = sum(lengths) / len(lengths)
         for metric, by_object in recognition.items():
             flat = [v for vs in by_object.values() for v in vs]
@@ -159,6 +191,16 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
             flush=True,
         )
         out.append(row)
+    return out
+
+
+def summarise(values: dict[str, dict[tuple, list[float]]]) -> dict[str, dict]:
+    """Per metric, the mean over episodes and the 95% bootstrap interval over objects of ``values`` (per metric, per
+    object, its episodes' values)."""
+    out = {}
+    for metric, by_object in values.items():
+        flat = [v for vs in by_object.values() for v in vs]
+        out[metric] = {"mean": sum(flat) / len(flat), "ci95": list(bootstrap_ci(by_object))}
     return out
 
 

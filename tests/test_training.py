@@ -383,6 +383,35 @@ def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path
     assert rows[0]["picked"]["episodes"] == round(rows[0]["reached"]["mean"] * table["count"] / 100)
 
 
+def test_simulated_stopping_rules_equal_the_agents_own_rollouts(bench_dir: Path, tmp_path: Path) -> None:
+    """``benchmarks/stopping.py`` ends one recorded greedy run by each rule: its DUET's end scores exactly as the
+    agent run with ``agent.return_to_best_stop=true``, its own STOP as the run without it; a threshold of 0 stops
+    at the start, and the bound that stops at the first success decision is never below DUET's end."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import checkpoints  # noqa: PLC0415
+    import stopping  # noqa: PLC0415
+
+    from soonav.training.run import Run
+
+    out = tmp_path / "run"
+    Trainer(_config(bench_dir, out, "gbe", "train.iterations=4", "train.eval_every=2")).fit()
+    best = str(out / "checkpoints" / "best.pt")
+    recorded = stopping.record(Run.open(out), best, "val_unseen_house", 0)
+    assert all(len(ep.decisions) == len(ep.at) >= 1 for ep in recorded)
+    duet, own, start, bound = stopping.simulate(recorded, stopping.rules([0.0], []))
+    on, off = checkpoints.score(Run.open(out), [f"{best}@agent.return_to_best_stop=true", best], "val_unseen_house", 0)
+    for simulated, real in ((duet, on), (own, off)):
+        assert simulated["values"] == real["values"]
+        assert abs(simulated["TL"] - real["TL"]) < 1e-9
+    assert start["TL"] == 0.0
+    assert bound["SR"]["mean"] >= duet["SR"]["mean"]
+    successes = sum(v for vs in duet["values"]["SR"].values() for v in vs) / 100
+    n, before, after = stopping.arrival_split(recorded, next(iter(stopping.rules([], []).values())))
+    assert n == round(successes) and before >= 0.0 and after >= 0.0
+
+
 def test_stop_record_splits_success_into_reaching_and_picking() -> None:
     """``picked`` is whether the highest STOP probability among the visited nodes is on a success node (the first
     visited among equals), ``AUC`` compares success nodes with the others within the episode, ties a half."""
