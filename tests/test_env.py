@@ -198,6 +198,40 @@ def test_episode_targets_fall_back_to_goal_and_missing_targets_error():
         env.reset([episode("line", "v0", ("elsewhere",))])
 
 
+def test_label_targets_success_aims_the_training_signals_at_every_success_node():
+    """``env.label_targets=success``: the distance to the target, the teachers' STOP and the rewards count every
+    node where stopping succeeds (here 3 m of the goal v5 reach back to v3) as a target; success is unchanged."""
+    from soonav.env.teachers import reference_next_hop, shortest_route_teacher
+
+    g = line_graph(6)
+    starts = ("v0", "v3", "v4", "v5")
+    got = {}
+    for labels in ("viewpoints", "success"):
+        env = make_env(g, label_targets=labels)
+        env.reset([episode("line", s, ("v5",), item=i) for i, s in enumerate(starts)])
+        got[labels] = (
+            env.distance_to_target().tolist(),
+            reference_next_hop(env).tolist(),
+            shortest_route_teacher(env).tolist(),
+            env.success().tolist(),
+        )
+    assert got["viewpoints"] == ([5.0, 2.0, 1.0, 0.0], [1, 4, 5, STOP], [1, 4, 5, STOP], [False, True, True, True])
+    assert got["success"] == (
+        [3.0, 0.0, 0.0, 0.0],
+        [1, STOP, STOP, STOP],
+        [1, STOP, STOP, STOP],
+        [False, True, True, True],
+    )
+    for labels, progress in (("viewpoints", -1.0), ("success", 0.0)):  # v4 -> v3: away from v5, still at 3 m of it
+        env = make_env(g, label_targets=labels)
+        env.reset([episode("line", "v4", ("v5",))])
+        assert env.step(np.array([3]))[1].tolist() == [progress]
+    from soonav.config import ConfigError, validate
+
+    with pytest.raises(ConfigError, match="env.label_targets"):
+        validate(EnvConfig(label_targets="near"))
+
+
 # --- contract on real houses ----------------------------------------------------------------
 def _random_rollout(env: SoonEnv, episodes, seed: int):
     rng = np.random.default_rng(seed)

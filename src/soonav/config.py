@@ -284,6 +284,7 @@ def validate(config: Any) -> None:
         _at_least("features.detector_seed", config.detector_seed, 0)
     if isinstance(config, EnvConfig):
         _choice("env.reward", config.reward, ("sign", "distance"))
+        _choice("env.label_targets", config.label_targets, ("viewpoints", "success"))
         _at_least("env.max_steps", config.max_steps, 1)
         _at_least("env.angle_repeat", config.angle_repeat, 1)
         for key in ("success_reward", "failure_reward"):

@@ -52,6 +52,12 @@ class EnvConfig:
     (:meth:`SoonEnv.success`), else ``failure_reward``. With ``bonus_on_truncation`` False
     only STOP earns it, which rewards an unsure agent for never stopping. The shaping term
     uses the nearest target (it guides towards every target); success is the official rule.
+
+    ``label_targets`` says which nodes the training signals count as the target (the distance to the nearest
+    target, hence the shaping reward, the teachers' routes and STOP labels, and the STOP-recognition labels):
+    ``"viewpoints"``, the object's target viewpoints; ``"success"``, every node where stopping succeeds by the
+    official rule (those and the nodes within 3 m of the reference goal). Evaluation is the official rule either
+    way; only a target viewpoint can localise the object.
     """
 
     max_steps: int = 30
@@ -60,6 +66,7 @@ class EnvConfig:
     failure_reward: float = -2.0
     bonus_on_truncation: bool = True
     angle_repeat: int = 32  # angle encoding [sin h, cos h, sin e, cos e] tiled: 4 * angle_repeat channels
+    label_targets: str = "viewpoints"  # viewpoints | success (see above)
 
     @property
     def angle_dim(self) -> int:
@@ -159,15 +166,19 @@ class SoonEnv:
         self._is_target = np.zeros((b, width), dtype=bool)
         self._success = np.zeros((b, width), dtype=bool)
         for i, (g, ep) in enumerate(zip(graphs, self.episodes)):
-            targets = self._targets(ep, g)
+            viewpoints = self._targets(ep, g)
+            goal = g.index.get(ep.goal)
+            near_goal = g.dist[:, goal] < SUCCESS_DISTANCE if goal is not None else np.zeros(len(g), dtype=bool)
+            self._success[i, viewpoints] = True
+            self._success[i, : len(g)] |= near_goal
+            targets = (
+                np.flatnonzero(self._success[i, : len(g)]) if self.config.label_targets == "success" else viewpoints
+            )
             d = g.dist[:, targets]
             arg = d.argmin(axis=1)
             self._to_target[i, : len(g)] = d[np.arange(len(g)), arg]
             self._nearest[i, : len(g)] = np.asarray(targets)[arg]
             self._is_target[i, targets] = True
-            goal = g.index.get(ep.goal)
-            near_goal = g.dist[:, goal] < SUCCESS_DISTANCE if goal is not None else np.zeros(len(g), dtype=bool)
-            self._success[i, : len(g)] = near_goal | self._is_target[i, : len(g)]
         self._visit_hop = np.full((b, width), UNSEEN, dtype=np.int64)
         self._seen_hop = np.full((b, width), UNSEEN, dtype=np.int64)
         self._hop_log: list[tuple[np.ndarray, np.ndarray]] = []  # (agent, node) of every hop, per step

@@ -115,6 +115,7 @@ NEUTRAL_ADDITIONS = {
     # greedy episodes' end (evaluation only: the weights train as before). None is each agent's own, so no finished
     # run is renamed; a graph transformer run finished before 2026-12-17 was evaluated without it.
     ("agent", "return_to_best_stop"): None,
+    ("env", "label_targets"): "viewpoints",
 }
 
 
