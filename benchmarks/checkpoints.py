@@ -44,7 +44,7 @@ from soonav.training.checkpoint import load_checkpoint
 from soonav.training.run import Run, run_agent
 from soonav.training.trainer import spread
 
-METRICS = {m: EPISODE_FIELDS[m] for m in ("SR", "SPL")}
+METRICS = {m: EPISODE_FIELDS[m] for m in ("SR", "SPL", "SFPL")}
 
 
 class Decision(NamedTuple):
@@ -185,7 +185,7 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         row["values"] = values
         print(
             f"{text}: iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
-            f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  TL {row['TL']:6.1f} m  "
+            f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  SFPL {row['SFPL']['mean']:5.1f}  TL {row['TL']:6.1f} m  "
             f"({time.perf_counter() - start:.0f} s)\n    "
             + "  ".join(f"{m} {row[m]['mean']:5.1f} {fmt(row[m]['ci95'])} ({row[m]['episodes']})" for m in RECOGNITION),
             flush=True,

@@ -6,7 +6,8 @@ greedy agent's decisions do not depend on how its episode will end until the rul
 ends the same decisions at some decision ``k`` and then, as DUET's end does (``agents/best_stop.py``), walks to
 the visited node with the highest STOP probability along the shortest path through the explored graph (the
 edges with a visited end, as the env walks) and stops there. The trajectories are scored with the official
-metrics; intervals are the reports' bootstrap over objects, differences paired against DUET's end.
+metrics (SR and SPL: the pointing is not simulated); intervals are the reports' bootstrap over objects, differences
+paired against DUET's end.
 
 Rules: the agent's own STOP (as recorded); DUET's end (at its own STOP or its last decision; the graph
 transformer's default); STOP probability at least ``tau`` (``--thresholds``); a budget of ``k`` decisions
@@ -160,6 +161,20 @@ def simulate(recorded: list[Recorded], named: dict[str, Rule]) -> list[dict]:
     return rows
 
 
+def first_successes(recorded: list[Recorded]) -> dict[str, float]:
+    """Of the episodes with a decision on a success node (``reached``, %): in how many the first such node is one of
+    the object's target viewpoints (``at_target_viewpoint``, %; the others are within 3 m of the reference goal) and
+    the median STOP probability there."""
+    first = [next((d for d in ep.decisions if d.success), None) for ep in recorded]
+    pairs = [(ep, d) for ep, d in zip(recorded, first, strict=True) if d is not None]
+    at_target = [ep.graph.viewpoints[d.node] in {t.viewpoint for t in ep.item.targets} for ep, d in pairs]
+    return {
+        "reached": 100.0 * len(pairs) / len(recorded),
+        "at_target_viewpoint": 100.0 * float(np.mean(at_target)) if pairs else float("nan"),
+        "median_p_stop": float(np.median([d.p_stop for _, d in pairs])) if pairs else float("nan"),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path)
@@ -180,6 +195,11 @@ def main() -> None:
     rows = simulate(recorded, named)
     n, before, after = arrival_split(recorded, next(iter(named.values())))
     print(f"{n} successes of DUET's end: {before:.1f} m before their first success decision, {after:.1f} m after it")
+    first = first_successes(recorded)
+    print(
+        f"first success decisions: in {first['reached']:.1f}% of the episodes, {first['at_target_viewpoint']:.0f}% of "
+        f"them on a target viewpoint, median STOP probability {first['median_p_stop']:.3f}"
+    )
     reference = rows[0]
     for row in rows:
         diff = {m: paired_difference_ci(row["values"][m], reference["values"][m]) for m in ("SR", "SPL")}
@@ -198,7 +218,7 @@ def main() -> None:
         summary = [{k: v for k, v in r.items() if k != "values"} for r in rows]
         arrival = {"successes": n, "metres_before_first_success_decision": before, "metres_after": after}
         meta = {"run": str(args.run), "checkpoint": args.checkpoint, "split": args.split}
-        write_json(args.out, {**meta, "rules": summary, "arrival": arrival})
+        write_json(args.out, {**meta, "rules": summary, "arrival": arrival, "first_success": first})
         print(f"wrote {args.out}")
 
 

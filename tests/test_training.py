@@ -403,13 +403,15 @@ def test_simulated_stopping_rules_equal_the_agents_own_rollouts(bench_dir: Path,
     duet, own, start, bound = stopping.simulate(recorded, stopping.rules([0.0], []))
     on, off = checkpoints.score(Run.open(out), [f"{best}@agent.return_to_best_stop=true", best], "val_unseen_house", 0)
     for simulated, real in ((duet, on), (own, off)):
-        assert simulated["values"] == real["values"]
+        assert simulated["values"] == {m: real["values"][m] for m in ("SR", "SPL")}  # no pointing is simulated
         assert abs(simulated["TL"] - real["TL"]) < 1e-9
     assert start["TL"] == 0.0
     assert bound["SR"]["mean"] >= duet["SR"]["mean"]
     successes = sum(v for vs in duet["values"]["SR"].values() for v in vs) / 100
     n, before, after = stopping.arrival_split(recorded, next(iter(stopping.rules([], []).values())))
     assert n == round(successes) and before >= 0.0 and after >= 0.0
+    first = stopping.first_successes(recorded)
+    assert first["reached"] == 100 * sum(any(d.success for d in ep.decisions) for ep in recorded) / len(recorded)
 
 
 def test_stop_record_splits_success_into_reaching_and_picking() -> None:
