@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from pathlib import Path
 
 import pytest
@@ -412,6 +413,32 @@ def test_simulated_stopping_rules_equal_the_agents_own_rollouts(bench_dir: Path,
     assert n == round(successes) and before >= 0.0 and after >= 0.0
     first = stopping.first_successes(recorded)
     assert first["reached"] == 100 * sum(any(d.success for d in ep.decisions) for ep in recorded) / len(recorded)
+
+
+def test_compare_runs_scores_saved_predictions_as_the_run_did(bench_dir: Path, tmp_path: Path) -> None:
+    """``benchmarks/compare_runs.py`` scores each run's saved predictions as its final evaluation did, a run against
+    itself differs by zero, and a run without predictions for the split is refused."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import compare_runs  # noqa: PLC0415
+
+    out = tmp_path / "run"
+    final = Trainer(_config(bench_dir, out, "gbe", "train.iterations=2", "train.eval_every=2")).fit()
+    rows, diffs = compare_runs.compare([out, out], "val_unseen_house")
+    table = final["splits"]["val_unseen_house"]
+    assert rows[0]["episodes"] == table["count"]
+    assert (
+        abs(rows[0]["SR"]["mean"] - 100 * table["SR"]) < 1e-9
+        and abs(rows[0]["SPL"]["mean"] - 100 * table["SPL"]) < 1e-9
+    )
+    assert {d["metric"] for d in diffs} == set(compare_runs.METRICS)
+    assert all(d["difference"] == 0.0 and not d["separated"] for d in diffs)
+    bare = tmp_path / "bare"
+    shutil.copytree(out, bare)
+    (bare / "predictions" / "val_unseen_house.json").unlink()
+    with pytest.raises(SystemExit, match="no predictions"):
+        compare_runs.compare([out, bare], "val_unseen_house")
 
 
 def test_stop_record_splits_success_into_reaching_and_picking() -> None:
