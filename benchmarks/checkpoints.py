@@ -76,10 +76,8 @@ class StopRecord:
                 p_stop = stop_probability(out.logits)
                 hit = self.env.success()
                 for b in np.flatnonzero(~obs.done):
-                    key, decision = (
-                        obs.episodes[b].episode_id,
-                        Decision(int(obs.node[b]), float(p_stop[b]), bool(hit[b])),
-                    )
+                    key = obs.episodes[b].episode_id
+                    decision = Decision(int(obs.node[b]), float(p_stop[b]), bool(hit[b]))
                     self.nodes.setdefault(key, {})[decision.node] = (decision.p_stop, decision.success)
                     self.decisions.setdefault(key, []).append(decision)
             return out
@@ -141,8 +139,8 @@ def load(run: Run, run_dir: Path, sets: tuple[str, ...], split: str, episodes: i
 
 
 def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
-    """Per checkpoint (a path or ``PATH@key=value,...``; see :func:`entry`): its iteration, SR and SPL (%) with 95%
-    intervals, TL, and the per-object values, every one on the same episodes of ``split``."""
+    """Per checkpoint (a path or ``PATH@key=value,...``; see :func:`entry`): its iteration, SR, SPL and SFPL (%) with
+    95% intervals, TL, and the per-object values, every one on the same episodes of ``split``."""
     loaded: dict[tuple[Path, tuple[str, ...]], Loaded] = {}
     ids = None
     out = []

@@ -98,23 +98,19 @@ def record(run: Run, checkpoint: str, split: str, episodes: int) -> list[Recorde
 Rule = Callable[[Recorded], Trajectory]
 
 
-def walked(graph: NavGraph, path: tuple[str, ...]) -> float:
-    """Metres along ``path``."""
-    idx = [graph.idx(v) for v in path]
-    return float(sum(graph.dist[a, b] for a, b in zip(idx[:-1], idx[1:], strict=False)))
-
-
 def arrival_split(recorded: list[Recorded], rule: Rule) -> tuple[int, float, float]:
     """Over the episodes ``rule`` ends in success: their number and their mean metres before the first decision on
     a success node and after it."""
     before, after = [], []
     for ep in recorded:
         t = rule(ep)
-        if not soon_score(ep.graph, ep.item, t).success:
+        whole = soon_score(ep.graph, ep.item, t)
+        if not whole.success:
             continue
         k = next(k for k, d in enumerate(ep.decisions) if d.success)  # a success ends on a decided node
-        before.append(walked(ep.graph, t.path[: ep.at[k] + 1]))
-        after.append(walked(ep.graph, t.path) - before[-1])
+        prefix = dataclasses.replace(t, path=t.path[: ep.at[k] + 1])  # the official TL of the walk until then
+        before.append(float(soon_score(ep.graph, ep.item, prefix).trajectory_length))
+        after.append(float(whole.trajectory_length) - before[-1])
     return len(before), float(np.mean(before)) if before else 0.0, float(np.mean(after)) if after else 0.0
 
 
