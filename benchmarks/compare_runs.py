@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from checkpoints import fmt
+from checkpoints import fmt, summarise
 
-from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
+from soonav.evaluation.intervals import paired_difference_ci
 from soonav.experiments.recipes import Variant
 from soonav.experiments.report import episode_values
 from soonav.experiments.runner import RunResult
@@ -38,9 +38,7 @@ def compare(run_dirs: list[Path], split: str) -> tuple[list[dict], list[dict]]:
         if not by_metric["SR"]:
             raise SystemExit(f"{d}: no predictions/{split}.json")
         row: dict = {"run": str(d), "episodes": sum(len(vs) for vs in by_metric["SR"].values())}
-        for m, by_object in by_metric.items():
-            flat = [v for vs in by_object.values() for v in vs]
-            row[m] = {"mean": sum(flat) / len(flat), "ci95": list(bootstrap_ci(by_object))}
+        row.update(summarise(by_metric))
         row["values"] = by_metric
         rows.append(row)
     first = rows[0]
