@@ -356,6 +356,27 @@ def test_a_later_option_at_its_neutral_value_keeps_every_run_name(tmp_path) -> N
         assert run_digest(changed, tmp_path) != run_digest(config, tmp_path), key
 
 
+def test_how_often_a_run_saves_itself_is_not_part_of_its_name_or_identity(tmp_path) -> None:
+    """``train.checkpoint_minutes`` changes when ``last.pt`` is written, not what a run trains: any value (or none,
+    as in runs saved before it existed) gives one digest, and a finished run is re-used whatever its value."""
+    from soonav.config import RunConfig, to_dict
+    from soonav.experiments.runner import _finished, run_digest
+
+    config = to_dict(RunConfig(agent_name="gbe", data=str(tmp_path)))
+    older = {**config, "train": {k: v for k, v in config["train"].items() if k != "checkpoint_minutes"}}
+    other = {**config, "train": {**config["train"], "checkpoint_minutes": 2.5}}
+    assert run_digest(config, tmp_path) == run_digest(older, tmp_path) == run_digest(other, tmp_path)
+    assert run_digest({**config, "train": {**config["train"], "lr": 5e-4}}, tmp_path) != run_digest(config, tmp_path)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "DONE").write_text("1\n")
+    (run / "metrics.json").write_text('{"final": {}}')
+    (run / "config.json").write_text(json.dumps(other))
+    assert _finished(run, RunConfig(agent_name="gbe", data=str(tmp_path))) == {"final": {}}
+    (run / "config.json").write_text(json.dumps({**other, "train": {**other["train"], "lr": 5e-4}}))
+    assert _finished(run, RunConfig(agent_name="gbe", data=str(tmp_path))) is None
+
+
 def test_the_full_budget_decays_its_learning_rate_and_short_trains_as_before() -> None:
     """``full`` trains with the cosine schedule chosen on val_unseen_house; ``short`` keeps the constant rate
     (its overrides, so its finished runs' names, are what they were)."""

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
+import signal
 from pathlib import Path
 
 import pytest
@@ -15,6 +17,7 @@ from soonav.cli import main
 from soonav.config import ConfigError, RunConfig, apply_overrides
 from soonav.errors import DataError
 from soonav.training.checkpoint import load_checkpoint
+from soonav.training.interrupt import GracefulStop, StopRequested
 from soonav.training.trainer import EpisodeSampler, Trainer
 
 FAST = ["train.batch_size=4", "train.progress=false", "train.tensorboard=false", "train.lr=1e-3",
@@ -111,6 +114,67 @@ def test_lr_schedule_warms_up_decays_keeps_snapshots_and_resumes(bench_dir: Path
     constant.fit()
     logged = [json.loads(x) for x in (tmp_path / "constant" / "train.log").read_text().splitlines()]
     assert [r["lr"] for r in logged if "loss" in r] == [1e-3, 1e-3]
+
+
+def test_a_sigterm_saves_the_iteration_it_ends_and_the_run_resumes_exactly(bench_dir: Path, tmp_path: Path) -> None:
+    """A SIGTERM mid-run (between checkpoints) ends it after that iteration with ``last.pt`` holding it, exit
+    status 143 and the folder unlocked; the resumed run ends with the weights of an uninterrupted one."""
+    common = ["train.eval_every=0", "train.checkpoint_every=100", "train.checkpoint_minutes=0", "train.iterations=6",
+              "agent.dropout=0.1"]  # fmt: skip
+    whole = Trainer(_config(bench_dir, tmp_path / "whole", "gbe", *common))
+    whole.fit()
+    cut = Trainer(_config(bench_dir, tmp_path / "cut", "gbe", *common))
+    step = cut.train_step
+
+    def signalled() -> dict:
+        logs = step()
+        if cut.step == 4:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives while the loop runs: handled after this iteration
+        return logs
+
+    cut.train_step = signalled
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(StopRequested) as stopped:
+        cut.fit()
+    assert stopped.value.code == 128 + signal.SIGTERM
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is the loop's only
+    assert load_checkpoint(tmp_path / "cut" / "checkpoints" / "last.pt")["step"] == 4
+    assert not (tmp_path / "cut" / "DONE").exists()
+    resumed = Trainer(_config(bench_dir, tmp_path / "cut", "gbe", *common), resume=True)  # the lock was let go
+    assert resumed.step == 4
+    resumed.fit()
+    a, b = _params(whole), _params(resumed)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize(("minutes", "saved"), [(1e-9, [1, 2, 3, 3]), (0.0, [2, 3]), (60.0, [2, 3])])
+def test_last_checkpoint_also_by_elapsed_minutes(
+    minutes: float, saved: list[int], bench_dir: Path, tmp_path: Path
+) -> None:
+    """``train.checkpoint_minutes`` writes ``last.pt`` once that much time has passed since the last one, on top
+    of ``train.checkpoint_every``; 0 turns it off (the final evaluation writes it once more at the end)."""
+    trainer = Trainer(_config(bench_dir, tmp_path / "run", "rcm", "train.iterations=3", "train.eval_every=0",
+                              "train.checkpoint_every=2", f"train.checkpoint_minutes={minutes}"))  # fmt: skip
+    steps: list[int] = []
+    save = trainer.save
+
+    def recorded(name: str) -> None:
+        steps.append(trainer.step) if name == "last" else None
+        save(name)
+
+    trainer.save = recorded
+    trainer.fit()
+    assert steps == saved
+
+
+def test_graceful_stop_takes_one_signal_then_lets_the_next_kill() -> None:
+    before = signal.getsignal(signal.SIGTERM)
+    with GracefulStop() as stop:
+        assert not stop.requested
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.requested and stop.signum == signal.SIGTERM
+        assert signal.getsignal(signal.SIGTERM) is before  # a second one is handled as without it
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_sampler_epochs_cover_everything_and_resume() -> None:

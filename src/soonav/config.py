@@ -131,6 +131,9 @@ class TrainConfig:
     eval_batch_size: int = 64
     select_metric: str = "SPL"  # the run's model: best on the selection split (val_unseen_house) by this metric
     checkpoint_every: int = 500
+    #: Also write ``checkpoints/last.pt`` once this many minutes of training have passed since the last one
+    #: (0: off), so a killed long run loses at most that much; a SIGTERM writes it before the run stops.
+    checkpoint_minutes: float = 10.0
     keep_every: int = 0  # also keep checkpoints/iter_<N>.pt every this many iterations (0: last and best only)
     threads: int = 1  # torch intra-op threads (small models run fastest on 1); 0: torch's default
     device: str = "cpu"
@@ -300,8 +303,8 @@ def validate(config: Any) -> None:
         _at_least("train.grad_clip", t.grad_clip, 0.0)
         _at_least("train.seed", t.seed, 0)
         for key in (
-            "eval_every", "eval_max_episodes", "final_eval_max_episodes", "checkpoint_every", "keep_every",
-            "threads", "lr_warmup",
+            "eval_every", "eval_max_episodes", "final_eval_max_episodes", "checkpoint_every", "checkpoint_minutes",
+            "keep_every", "threads", "lr_warmup",
         ):  # fmt: skip
             _at_least(f"train.{key}", getattr(t, key), 0)
         _choice("train.optimizer", t.optimizer, OPTIMIZERS)

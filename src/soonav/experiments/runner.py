@@ -120,14 +120,17 @@ NEUTRAL_ADDITIONS = {
 
 
 def run_digest(config: dict, bench_dir: Path) -> str:
-    """The 8 hex digits naming a run: its config (``out`` and the progress display aside, and the
+    """The 8 hex digits naming a run: its config (``out`` and :data:`WATCHING` aside, and the
     :data:`NEUTRAL_ADDITIONS` at their neutral value) and, on generated data, the data's identity (runs on
     real data keep their names)."""
     blank = to_dict(RunConfig())
     identity: dict = {
         **config,
         "out": blank["out"],
-        "train": {**config["train"], "progress": blank["train"]["progress"]},
+        # how a run is watched and how often it saves itself do not change what it trains (progress was named
+        # at its default value; the checkpoint interval in minutes came later and is left out)
+        "train": {k: v for k, v in config["train"].items() if k not in WATCHING}
+        | {"progress": blank["train"]["progress"]},
     }
     for (section, key), neutral in NEUTRAL_ADDITIONS.items():
         part = identity.get(section)
@@ -185,13 +188,22 @@ def training_order(agents: Sequence[str], workers: int = 1) -> list[int]:
     return best
 
 
+#: Train options that change how a run is watched and saved, not what it trains.
+WATCHING = ("progress", "checkpoint_minutes")
+
+
+def _watching_aside(saved: dict, wanted: dict) -> dict:
+    """``saved`` (a run's config as a dict) with :data:`WATCHING` as in ``wanted``."""
+    train = {k: v for k, v in saved["train"].items() if k not in WATCHING}
+    return {**saved, "train": train | {k: wanted["train"][k] for k in WATCHING if k in wanted["train"]}}
+
+
 def _finished(run_dir: Path, config: RunConfig) -> dict | None:
     """The metrics of an identical finished run in ``run_dir`` (re-used instead of retraining)."""
     try:
         if (run_dir / "DONE").exists():
             saved, wanted = read_json(run_dir / "config.json"), to_dict(config)
-            saved["train"]["progress"] = wanted["train"]["progress"]  # display only
-            if saved == wanted:
+            if _watching_aside(saved, wanted) == wanted:
                 return read_json(run_dir / "metrics.json")
     except Exception:  # an unreadable earlier run is simply trained again
         return None
@@ -214,8 +226,8 @@ def _finished_before(runs: Path, config: RunConfig, seed: int) -> tuple[Path, di
             if run_dir.name != f"{config.agent_name}-{run_digest(saved, Path(config.data))}-seed{seed}":
                 continue
             upgraded = to_dict(from_dict(RunConfig, saved))
-            upgraded["out"], upgraded["train"]["progress"] = wanted["out"], wanted["train"]["progress"]
-            if upgraded == wanted:
+            upgraded["out"] = wanted["out"]
+            if _watching_aside(upgraded, wanted) == wanted:
                 return run_dir, read_json(run_dir / "metrics.json")
         except Exception:  # an unreadable earlier run is simply not re-used
             continue

@@ -29,6 +29,7 @@ from soonav.evaluation.submission import write_submission
 from soonav.io import read_json, write_json, write_text
 from soonav.training import distributed
 from soonav.training.checkpoint import load_checkpoint, restore_rng, save_checkpoint
+from soonav.training.interrupt import GracefulStop, StopRequested
 from soonav.training.run import run_agent
 from soonav.training.run_lock import RunLock, prepare_run_folder, sweep_temporary
 
@@ -57,6 +58,7 @@ RESUMABLE_KEYS = {
     "train.tensorboard",
     "train.eval_every",
     "train.checkpoint_every",
+    "train.checkpoint_minutes",
     "train.keep_every",
     "train.eval_max_episodes",
     "train.final_eval_max_episodes",
@@ -373,19 +375,32 @@ class Trainer:
             disable=not (self.dist.main and t.progress), dynamic_ncols=True,
         )  # fmt: skip
         started, done_eps = time.perf_counter(), 0
-        while self.step < t.iterations:
-            logs = self.train_step()
-            done_eps += t.batch_size * self.dist.world
-            logs["episodes_per_s"] = done_eps / max(time.perf_counter() - started, 1e-9)
-            bar.update(1)
-            bar.set_postfix(loss=f"{logs['loss']:.3f}", eps=f"{logs['episodes_per_s']:.1f}")
-            self.log({"iteration": self.step, **logs})
-            if t.eval_every > 0 and self.step % t.eval_every == 0 and self.step < t.iterations:
-                self._evaluate_and_keep_best()
-            if t.checkpoint_every > 0 and self.step % t.checkpoint_every == 0:
-                self.save("last")
-            if t.keep_every > 0 and self.step % t.keep_every == 0:
-                self.save(f"iter_{self.step}")
+        saved = started  # when last.pt was last written
+        with GracefulStop() as stop:
+            while self.step < t.iterations:
+                logs = self.train_step()
+                done_eps += t.batch_size * self.dist.world
+                logs["episodes_per_s"] = done_eps / max(time.perf_counter() - started, 1e-9)
+                bar.update(1)
+                bar.set_postfix(loss=f"{logs['loss']:.3f}", eps=f"{logs['episodes_per_s']:.1f}")
+                self.log({"iteration": self.step, **logs})
+                if t.eval_every > 0 and self.step % t.eval_every == 0 and self.step < t.iterations:
+                    self._evaluate_and_keep_best()
+                due = t.checkpoint_every > 0 and self.step % t.checkpoint_every == 0
+                late = t.checkpoint_minutes > 0 and time.perf_counter() - saved >= 60.0 * t.checkpoint_minutes
+                if due or late or stop.requested:
+                    self.save("last")
+                    saved = time.perf_counter()
+                if t.keep_every > 0 and self.step % t.keep_every == 0:
+                    self.save(f"iter_{self.step}")
+                if stop.requested:
+                    bar.close()
+                    print(
+                        f"{self.run_dir}: stopped by signal {stop.signum} at iteration {self.step} of "
+                        f"{t.iterations}; checkpoints/last.pt holds it (--resume continues)", flush=True,
+                    )  # fmt: skip
+                    self.lock.release()
+                    raise StopRequested(stop.signum)
         bar.close()
         final = self.final_evaluation()
         if self.dist.main:

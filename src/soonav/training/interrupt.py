@@ -1,0 +1,46 @@
+"""A polite stop for long runs: SIGTERM asks the training loop to finish its iteration, write its
+last checkpoint and exit, instead of dying mid-interval and losing the iterations since the last one."""
+
+from __future__ import annotations
+
+import signal
+import threading
+from types import FrameType, TracebackType
+
+
+class StopRequested(SystemExit):
+    """Raised by the training loop after it saved ``last.pt`` on a SIGTERM (exit status 143, as a kill)."""
+
+    def __init__(self, signum: int):
+        super().__init__(128 + signum)
+        self.signum = signum
+
+
+class GracefulStop:
+    """While entered (in the main thread), a first SIGTERM sets :attr:`signum` and returns; a second one
+    kills as usual. Elsewhere (a worker thread, where Python allows no handler) it does nothing."""
+
+    def __init__(self, signums: tuple[int, ...] = (signal.SIGTERM,)):
+        self.signums = signums
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
+
+    @property
+    def requested(self) -> bool:
+        """Whether a stop was asked for."""
+        return self.signum is not None
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        self.signum = signum
+        signal.signal(signum, self._previous.get(signum, signal.SIG_DFL))  # the next one kills
+
+    def __enter__(self) -> GracefulStop:
+        if threading.current_thread() is threading.main_thread():
+            for s in self.signums:
+                self._previous[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        for s, previous in self._previous.items():
+            signal.signal(s, previous)  # type: ignore[arg-type]
+        self._previous.clear()
