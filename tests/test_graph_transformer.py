@@ -176,6 +176,46 @@ def test_no_target_reaches_the_inputs(setup) -> None:
     assert torch.equal(logits[0], logits[1])
 
 
+@needs_minilm
+def test_the_target_name_head_learns_the_target_category_and_reads_no_target(setup) -> None:
+    """``agent.target_name``: its probabilities are the category channels' relevance (the other channels keep the
+    word match), its cross-entropy falls with training, and the target's name is a label only: moving it leaves
+    every decision unchanged."""
+    from soonav.agents.target_name import CATEGORY
+
+    _, env, episodes, _ = setup
+    plain, agent = _agent(setup), _agent(setup, target_name=True)
+    category = np.array([block == CATEGORY and bool(words) for block, words in agent._channels])
+    plain.reset(episodes[:4])
+    agent.reset(episodes[:4])
+    assert torch.allclose(agent.relevance[:, category].sum(1), torch.ones(4))
+    assert torch.equal(agent.relevance[:, ~category], plain.relevance[:, ~category])
+    assert not torch.allclose(agent.relevance[:, category], plain.relevance[:, category])
+    labels = agent.target_name.labels(episodes[:6])
+    assert (labels >= 0).all()
+    opt = torch.optim.Adam(agent.parameters(), lr=3e-3)
+    names = []
+    for i in range(12):
+        torch.manual_seed(i % 2)
+        loss, logs = agent.rollout_loss(env, episodes[:6])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        names.append(logs["loss_name"])
+    assert np.mean(names[-3:]) < 0.8 * np.mean(names[:3])
+    agent.eval()
+    renamed = [replace(ep, targets=tuple(replace(t, obj_name="lamp") for t in ep.targets)) for ep in episodes[:2]]
+    logits = []
+    for batch in (episodes[:2], renamed):
+        obs = env.reset(batch)
+        agent.reset(batch)
+        with torch.no_grad():
+            logits.append(agent.step(obs).logits)
+    assert torch.equal(logits[0], logits[1])
+    with pytest.raises(ConfigError, match="agent.target_name"):
+        _agent(setup, target_name=True, pretrained_language=False)
+
+
 def test_learned_language_needs_no_minilm_and_the_pretrained_one_says_what_to_install(setup, monkeypatch) -> None:
     import soonav.agents.language as language
 

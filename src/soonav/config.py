@@ -85,6 +85,10 @@ class AgentConfig:
     pretrained_language: bool = True  # graph_transformer: frozen MiniLM words and names (off: learned embeddings)
     heads: int = 4  # graph_transformer: attention heads (agent.hidden must be a multiple)
     graph_layers: int = 2  # graph_transformer: layers of the global branch
+    #: graph_transformer with the pretrained language (ours): a learned head names the instruction's target among
+    #: the category channels (``agents/target_name.py``; cross-entropy on the training target's category, weight
+    #: 1); its probabilities replace the word-match relevance of the category channels. Off: as before
+    target_name: bool = False
     #: greedy rollouts (DUET's end of an episode): on STOP or at the last decision, walk back to the visited node
     #: whose latest STOP probability is highest and stop there, pointing as it did from there. None: the agent's
     #: own (the graph transformer's is on, as DUET's; every other agent's off, as in its paper)

@@ -14,6 +14,9 @@
 * Local branch: a transformer layer over the current panorama (36 views, the candidates, a
   STOP and an "elsewhere" token) cross-attending to the instruction; a candidate's score is its
   node's, other frontier nodes get the "elsewhere" score less a learned cost per metre.
+* Target name (``agent.target_name``, ours, off by default): a learned head over the contextual tokens names
+  the instruction's target among the category channels (:mod:`soonav.agents.target_name`); its probabilities
+  replace the word-match relevance of those channels.
 * Fusion: a learned per-step gate between the two branches' scores; the localisation head reads
   the two STOP tokens' state and the views.
 
@@ -35,6 +38,7 @@ from soonav.agents.encoders import CandidateEncoder, WordGrounding
 from soonav.agents.gbe import candidate_positions
 from soonav.agents.graph_planner import GraphMemory
 from soonav.agents.language import DIM, PretrainedText
+from soonav.agents.target_name import TargetName
 from soonav.agents.text import Vocab, instruction_text
 from soonav.config import AgentConfig, ConfigError
 from soonav.datasets.episode import Episode
@@ -210,6 +214,15 @@ class GraphTransformer(LearnedAgent):
                 self.name_proj = nn.Linear(DIM, h, bias=False)
                 if self.grounding is not None:
                     self.grounding = NameGrounding(self._channels)
+        self.target_name: TargetName | None = None
+        self.name_logits: torch.Tensor | None = None  # the last reset's, for the head's loss
+        if cfg.target_name:
+            if self.text is None or self._channels is None or not isinstance(self.grounding, NameGrounding):
+                raise ConfigError(
+                    "agent.target_name needs agent.pretrained_language=true, agent.object_words=true and object "
+                    "features (named channels)"
+                )
+            self.target_name = TargetName(self._channels, self.names)
         self.visited_emb = nn.Embedding(2, h)
         self.travel_proj = nn.Linear(2, h)
         self.stop_token = nn.Parameter(torch.zeros(h))
@@ -251,6 +264,10 @@ class GraphTransformer(LearnedAgent):
             if isinstance(self.grounding, NameGrounding):
                 match = torch.from_numpy(self.text.matches(texts, self.names.cpu().numpy())).to(dev)
                 relevance = self.grounding.relevance_from(match)
+            self.name_logits = None
+            if self.target_name is not None and relevance is not None:
+                self.name_logits = self.target_name(x.to(dev), mask)
+                relevance = self.target_name.relevance(self.name_logits, relevance)
             if not self.config.use_language:
                 ctx, summary = ctx * 0.0, summary * 0.0
                 relevance = relevance * 0.0 if relevance is not None else None
@@ -388,4 +405,12 @@ class GraphTransformer(LearnedAgent):
         positions by the shortest route to the nearest target."""
         il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
         dagger = self.rollout(env, episodes, "sample", "shortest_route") if self.weight("ge") > 0 else None
-        return self.losses(il=(il,) if il is not None else (), ge=dagger)
+        extra, named = {}, None
+        if self.target_name is not None and self.name_logits is not None:  # the last rollout's instructions
+            named = self.target_name.loss(self.name_logits, episodes)
+            if named is not None:
+                extra["name"] = named[0]
+        loss, logs = self.losses(il=(il,) if il is not None else (), ge=dagger, extra=extra)
+        if named is not None:
+            logs["train_name_acc"] = named[1]
+        return loss, logs

@@ -116,6 +116,7 @@ NEUTRAL_ADDITIONS = {
     # run is renamed; a graph transformer run finished before 2026-12-17 was evaluated without it.
     ("agent", "return_to_best_stop"): None,
     ("env", "label_targets"): "viewpoints",
+    ("agent", "target_name"): False,
 }
 
 
