@@ -156,6 +156,17 @@ def test_explored_paths_are_shortest_over_explored_edges() -> None:
     assert hops[0, slot[0], slot[3]] == 1 and hops[0, slot[1], slot[3]] == 2
 
 
+def _first_logits(agent: GraphTransformer, env: SoonEnv, *batches: list) -> list[torch.Tensor]:
+    """The agent's first decision's logits on each batch of episodes (no gradients)."""
+    out = []
+    for batch in batches:
+        obs = env.reset(batch)
+        agent.reset(batch)
+        with torch.no_grad():
+            out.append(agent.step(obs).logits)
+    return out
+
+
 def test_no_target_reaches_the_inputs(setup) -> None:
     _, env, episodes, _ = setup
     agent = _agent(setup, pretrained_language=False)
@@ -167,13 +178,7 @@ def test_no_target_reaches_the_inputs(setup) -> None:
     # targets elsewhere, everything the agent may read unchanged
     moved = [replace(ep, targets=tuple(elsewhere(t) for t in ep.targets)) for ep in episodes[:2]]
     assert [t.viewpoint for t in moved[0].targets] != [t.viewpoint for t in episodes[0].targets]
-    logits = []
-    for batch in (episodes[:2], moved):
-        obs = env.reset(batch)
-        agent.reset(batch)
-        with torch.no_grad():
-            logits.append(agent.step(obs).logits)
-    assert torch.equal(logits[0], logits[1])
+    assert torch.equal(*_first_logits(agent, env, episodes[:2], moved))
 
 
 @needs_minilm
@@ -205,13 +210,7 @@ def test_the_target_name_head_learns_the_target_category_and_reads_no_target(set
     assert np.mean(names[-3:]) < 0.8 * np.mean(names[:3])
     agent.eval()
     renamed = [replace(ep, targets=tuple(replace(t, obj_name="lamp") for t in ep.targets)) for ep in episodes[:2]]
-    logits = []
-    for batch in (episodes[:2], renamed):
-        obs = env.reset(batch)
-        agent.reset(batch)
-        with torch.no_grad():
-            logits.append(agent.step(obs).logits)
-    assert torch.equal(logits[0], logits[1])
+    assert torch.equal(*_first_logits(agent, env, episodes[:2], renamed))
     with pytest.raises(ConfigError, match="agent.target_name"):
         _agent(setup, target_name=True, pretrained_language=False)
 
