@@ -167,14 +167,18 @@ def test_last_checkpoint_also_by_elapsed_minutes(
     assert steps == saved
 
 
-def test_graceful_stop_takes_one_signal_then_lets_the_next_kill() -> None:
-    before = signal.getsignal(signal.SIGTERM)
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_graceful_stop_takes_one_signal_then_lets_the_next_act(signum: int) -> None:
+    before = signal.getsignal(signum)
     with GracefulStop() as stop:
         assert not stop.requested
-        os.kill(os.getpid(), signal.SIGTERM)
-        assert stop.requested and stop.signum == signal.SIGTERM
-        assert signal.getsignal(signal.SIGTERM) is before  # a second one is handled as without it
-    assert signal.getsignal(signal.SIGTERM) is before
+        os.kill(os.getpid(), signum)
+        assert stop.requested and stop.signum == signum
+        assert signal.getsignal(signum) is before  # a second one is handled as without it
+    assert signal.getsignal(signum) is before
+    with GracefulStop(), pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C interrupts as usual
 
 
 def test_sampler_epochs_cover_everything_and_resume() -> None:

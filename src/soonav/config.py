@@ -136,7 +136,7 @@ class TrainConfig:
     select_metric: str = "SPL"  # the run's model: best on the selection split (val_unseen_house) by this metric
     checkpoint_every: int = 500
     #: Also write ``checkpoints/last.pt`` once this many minutes of training have passed since the last one
-    #: (0: off), so a killed long run loses at most that much; a SIGTERM writes it before the run stops.
+    #: (0: off), so a killed long run loses at most that much; SIGTERM or Ctrl-C writes it before the run stops.
     checkpoint_minutes: float = 10.0
     keep_every: int = 0  # also keep checkpoints/iter_<N>.pt every this many iterations (0: last and best only)
     threads: int = 1  # torch intra-op threads (small models run fastest on 1); 0: torch's default

@@ -1,15 +1,17 @@
-"""A polite stop for long runs: SIGTERM asks the training loop to finish its iteration, write its
-last checkpoint and exit, instead of dying mid-interval and losing the iterations since the last one."""
+"""A polite stop for long runs: SIGTERM (or Ctrl-C) asks the training loop to finish its iteration, write
+its last checkpoint and exit, instead of dying mid-interval and losing the iterations since the last one."""
 
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from types import FrameType, TracebackType
 
 
 class StopRequested(SystemExit):
-    """Raised by the training loop after it saved ``last.pt`` on a SIGTERM (exit status 143, as a kill)."""
+    """Raised by the training loop after it saved ``last.pt`` on a signal (exit status 128 + its number, as a
+    kill: 143 for SIGTERM, 130 for Ctrl-C)."""
 
     def __init__(self, signum: int):
         super().__init__(128 + signum)
@@ -17,10 +19,11 @@ class StopRequested(SystemExit):
 
 
 class GracefulStop:
-    """While entered (in the main thread), a first SIGTERM sets :attr:`signum` and returns; a second one
-    kills as usual. Elsewhere (a worker thread, where Python allows no handler) it does nothing."""
+    """While entered (in the main thread), a first SIGTERM or SIGINT sets :attr:`signum` and returns; a second
+    one acts as without it (kills, or raises KeyboardInterrupt). Elsewhere (a worker thread, where Python allows
+    no handler) it does nothing."""
 
-    def __init__(self, signums: tuple[int, ...] = (signal.SIGTERM,)):
+    def __init__(self, signums: tuple[int, ...] = (signal.SIGTERM, signal.SIGINT)):
         self.signums = signums
         self.signum: int | None = None
         self._previous: dict[int, object] = {}
@@ -33,6 +36,7 @@ class GracefulStop:
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.signum = signum
         signal.signal(signum, self._previous.get(signum, signal.SIG_DFL))  # the next one kills
+        print("soonav: stopping after this iteration (its checkpoint kept); again to stop at once", file=sys.stderr)
 
     def __enter__(self) -> GracefulStop:
         if threading.current_thread() is threading.main_thread():
