@@ -9,6 +9,7 @@ import shutil
 import signal
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from test_training_fixtures import write_tiny_benchmark
@@ -529,3 +530,34 @@ def test_stop_record_splits_success_into_reaching_and_picking() -> None:
     assert record.episode("tie") == {"reached": 1.0, "picked": 1.0, "AUC": 0.5}
     assert record.episode("only") == {"reached": 1.0, "picked": 1.0}
     assert record.episode("never ran") == {"reached": 0.0}
+
+
+def test_target_visibility_counts_where_the_target_category_is_in_view(bench_dir: Path) -> None:
+    """``benchmarks/target_visibility.py`` against a direct count: at the target viewpoints the target's category
+    channel is on where the features say so, shares are fractions, and an item whose category is no channel is
+    counted apart."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import target_visibility  # noqa: PLC0415
+
+    from soonav.config import FeatureConfig
+    from soonav.data import Benchmark
+    from soonav.features.objects import normalise_name
+
+    bench = Benchmark.open(bench_dir)
+    features = bench.features(FeatureConfig())
+    out = target_visibility.visibility(bench, features, "val_unseen_house")
+    items = bench.items("val_unseen_house")
+    assert out["items"] == len(items)
+    channel = {w: i for i, (b, w) in enumerate(features.channel_words()) if b == "category" and w}
+    on = []
+    for it in items:
+        c = channel.get(normalise_name(it.targets[0].obj_name))
+        if c is not None:
+            on.append(np.mean([features(it.scan, t.viewpoint)[:, c].max() > 0 for t in it.targets]))
+    assert on
+    row = out["kinds"]["target viewpoints"]
+    assert row["items"] == len(on) and abs(row["share_seen"] - np.mean(on)) < 1e-9
+    assert out["category_not_a_channel"] == len(items) - len(on)
+    assert all(0.0 <= r["share_seen"] <= 1.0 and r["mean_area"] >= 0.0 for r in out["kinds"].values())
