@@ -170,13 +170,13 @@ def test_last_checkpoint_also_by_elapsed_minutes(
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
 def test_graceful_stop_takes_one_signal_then_lets_the_next_act(signum: int) -> None:
-    before = signal.getsignal(signum)
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     with GracefulStop() as stop:
-        assert not stop.requested
+        assert not stop.requested and signal.getsignal(signum) == stop._handle
         os.kill(os.getpid(), signum)
         assert stop.requested and stop.signum == signum
-        assert signal.getsignal(signum) is before  # a second one is handled as without it
-    assert signal.getsignal(signum) is before
+        assert {s: signal.getsignal(s) for s in before} == before  # a second one, of either kind, acts as without it
+    assert {s: signal.getsignal(s) for s in before} == before
     with GracefulStop(), pytest.raises(KeyboardInterrupt):
         os.kill(os.getpid(), signal.SIGINT)
         os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C interrupts as usual

@@ -23,6 +23,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from soonav.config import ConfigError
 from soonav.datasets.episode import Episode
 from soonav.features.objects import normalise_name
 
@@ -37,7 +38,7 @@ class TargetName(nn.Module):
         super().__init__()
         picked = [i for i, (block, words) in enumerate(channels) if block == CATEGORY and words]
         if not picked:
-            raise ValueError("agent.target_name needs category channels with names (object features)")
+            raise ConfigError("agent.target_name needs category channels with names (object features)")
         self.register_buffer("channels", torch.tensor(picked, dtype=torch.long), persistent=False)
         self.register_buffer("names", names[picked].clone(), persistent=False)  # [C, DIM], unit rows
         self.index = {channels[i][1]: k for k, i in enumerate(picked)}  # category word -> position

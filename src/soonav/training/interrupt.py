@@ -35,7 +35,7 @@ class GracefulStop:
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
         self.signum = signum
-        signal.signal(signum, self._previous.get(signum, signal.SIG_DFL))  # the next one kills
+        self._restore()  # the next signal, of either kind, acts as without this
         print("soonav: stopping after this iteration (its checkpoint kept); again to stop at once", file=sys.stderr)
 
     def __enter__(self) -> GracefulStop:
@@ -44,7 +44,10 @@ class GracefulStop:
                 self._previous[s] = signal.signal(s, self._handle)
         return self
 
-    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+    def _restore(self) -> None:
         for s, previous in self._previous.items():
             signal.signal(s, previous)  # type: ignore[arg-type]
         self._previous.clear()
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        self._restore()
