@@ -168,8 +168,19 @@ def test_last_checkpoint_also_by_elapsed_minutes(
     assert steps == saved
 
 
+@pytest.fixture
+def default_signals():
+    """SIGTERM and SIGINT at Python's defaults for the test (a background shell job starts with SIGINT ignored)."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+
+
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_graceful_stop_takes_one_signal_then_lets_the_next_act(signum: int) -> None:
+def test_graceful_stop_takes_one_signal_then_lets_the_next_act(signum: int, default_signals) -> None:
     before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     with GracefulStop() as stop:
         assert not stop.requested and signal.getsignal(signum) == stop._handle
@@ -180,6 +191,11 @@ def test_graceful_stop_takes_one_signal_then_lets_the_next_act(signum: int) -> N
     with GracefulStop(), pytest.raises(KeyboardInterrupt):
         os.kill(os.getpid(), signal.SIGINT)
         os.kill(os.getpid(), signal.SIGINT)  # the second Ctrl-C interrupts as usual
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with GracefulStop() as stop:  # an ignored signal stays ignored
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        os.kill(os.getpid(), signal.SIGINT)
+        assert not stop.requested
 
 
 def test_sampler_epochs_cover_everything_and_resume() -> None:

@@ -41,7 +41,8 @@ class GracefulStop:
     def __enter__(self) -> GracefulStop:
         if threading.current_thread() is threading.main_thread():
             for s in self.signums:
-                self._previous[s] = signal.signal(s, self._handle)
+                if signal.getsignal(s) is not signal.SIG_IGN:  # an ignored one (a background job's Ctrl-C) stays so
+                    self._previous[s] = signal.signal(s, self._handle)
         return self
 
     def _restore(self) -> None:
