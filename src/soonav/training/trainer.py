@@ -376,7 +376,9 @@ class Trainer:
         )  # fmt: skip
         started, done_eps = time.perf_counter(), 0
         saved = started  # when last.pt was last written
-        with GracefulStop() as stop:
+        # several ranks could stop at different iterations and leave the others waiting in a collective: there a
+        # signal acts as it always did (the timed checkpoints still bound the loss)
+        with GracefulStop() if self.dist.world == 1 else GracefulStop(signums=()) as stop:
             while self.step < t.iterations:
                 logs = self.train_step()
                 done_eps += t.batch_size * self.dist.world
@@ -399,6 +401,8 @@ class Trainer:
                         f"{self.run_dir}: stopped by signal {stop.signum} at iteration {self.step} of "
                         f"{t.iterations}; checkpoints/last.pt holds it (--resume continues)", flush=True,
                     )  # fmt: skip
+                    if self.writer is not None:
+                        self.writer.close()
                     self.lock.release()
                     raise StopRequested(stop.signum)
         bar.close()
