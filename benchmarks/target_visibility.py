@@ -19,6 +19,7 @@ import numpy as np
 
 from soonav.agents.text import instruction_text
 from soonav.data.benchmark import Benchmark
+from soonav.datasets.episode import Episode
 from soonav.evaluation.metrics import SUCCESS_DISTANCE
 from soonav.features.objects import normalise_name
 from soonav.io import write_json
@@ -74,16 +75,15 @@ def word_match_naming(bench: Benchmark, features, split: str, granularity: str =
     names = [w for block, w in words if block == "category" and w]
     text = PretrainedText()
     table = text.phrases(names)
-    seen: dict[str, str] = {}
+    first: dict[str, Episode] = {}  # one episode per instruction (its starts share it)
     for ep in bench.episodes(split):
-        if ep.instruction not in seen:
-            seen[ep.instruction] = normalise_name(next((t.obj_name for t in ep.targets if t.obj_name), ""))
-    texts = list(seen)
-    episodes = {ep.instruction: ep for ep in bench.episodes(split)}
-    best = text.matches([instruction_text(episodes[t], granularity) for t in texts], table).argmax(1)
-    right = np.array([names[b] == seen[t] for b, t in zip(best, texts, strict=True)])
-    known = np.array([seen[t] in set(names) for t in texts])
-    return {"instructions": len(texts), "right": float(right.mean()), "right_known": float(right[known].mean())}
+        first.setdefault(ep.instruction, ep)
+    target = [normalise_name(next((t.obj_name for t in ep.targets if t.obj_name), "")) for ep in first.values()]
+    best = text.matches([instruction_text(ep, granularity) for ep in first.values()], table).argmax(1)
+    right = np.array([names[b] == name for b, name in zip(best, target, strict=True)])
+    channels = set(names)
+    known = np.array([name in channels for name in target])
+    return {"instructions": len(first), "right": float(right.mean()), "right_known": float(right[known].mean())}
 
 
 def main() -> None:
