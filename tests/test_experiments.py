@@ -377,6 +377,30 @@ def test_how_often_a_run_saves_itself_is_not_part_of_its_name_or_identity(tmp_pa
     assert _finished(run, RunConfig(agent_name="gbe", data=str(tmp_path))) is None
 
 
+def test_a_finished_run_saved_before_a_neutral_field_existed_is_reused_in_its_own_folder(tmp_path) -> None:
+    """A run that finished before a field of ``NEUTRAL_ADDITIONS`` was added keeps its name, and its config.json
+    lacks the field: the benchmark re-uses it (read with today's fields at their defaults) instead of training
+    it again in its own folder. A saved config that lacks a field whose absence changes the run is not re-used."""
+    from soonav.config import RunConfig, to_dict
+    from soonav.experiments.runner import NEUTRAL_ADDITIONS, _finished
+
+    wanted = RunConfig(agent_name="graph_transformer", data=str(tmp_path))
+    config = to_dict(wanted)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "DONE").write_text("1\n")
+    (run / "metrics.json").write_text('{"final": {}}')
+    for section, key in NEUTRAL_ADDITIONS:
+        older = {**config, section: {k: v for k, v in config[section].items() if k != key}}
+        (run / "config.json").write_text(json.dumps(older))
+        assert _finished(run, wanted) == {"final": {}}, key
+    older = {**config, "agent": {k: v for k, v in config["agent"].items() if k != "explore_budget"}}
+    (run / "config.json").write_text(json.dumps(older))  # not neutral: the run trained without today's budget
+    assert _finished(run, wanted) is None
+    (run / "config.json").write_text(json.dumps({**config, "agent": {**config["agent"], "hidden": 64}}))
+    assert _finished(run, wanted) is None
+
+
 def test_the_full_budget_decays_its_learning_rate_and_short_trains_as_before() -> None:
     """``full`` trains with the cosine schedule chosen on val_unseen_house; ``short`` keeps the constant rate
     (its overrides, so its finished runs' names, are what they were)."""

@@ -200,11 +200,18 @@ def _watching_aside(saved: dict, wanted: dict) -> dict:
 
 
 def _finished(run_dir: Path, config: RunConfig) -> dict | None:
-    """The metrics of an identical finished run in ``run_dir`` (re-used instead of retraining)."""
+    """The metrics of an identical finished run in ``run_dir`` (re-used instead of retraining).
+
+    A run saved before a field of :data:`NEUTRAL_ADDITIONS` existed lacks it in its config.json (its name is
+    today's all the same): it is read with today's fields, each at its default, when its saved config names
+    the same run (the fields it lacks are at their neutral value, so it trained as today's config does)."""
     try:
         if (run_dir / "DONE").exists():
             saved, wanted = read_json(run_dir / "config.json"), to_dict(config)
-            if _watching_aside(saved, wanted) == wanted:
+            if run_digest(saved, Path(config.data)) != run_digest(wanted, Path(config.data)):
+                return None
+            upgraded = {**to_dict(from_dict(RunConfig, saved)), "out": saved.get("out")}
+            if _watching_aside(upgraded, wanted) == wanted:
                 return read_json(run_dir / "metrics.json")
     except Exception:  # an unreadable earlier run is simply trained again
         return None
