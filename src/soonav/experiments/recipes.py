@@ -115,6 +115,16 @@ BUDGETS = {
         minutes=19,
         speaker_iterations=900,
     ),
+    # long: 3,000 x 16 = 48k episodes, 12 epochs of fao-synth's 4,000 training episodes, at the constant rate: the
+    # fao-synth budget for the final tables, where the baselines have (nearly) stopped learning. At `short` they are
+    # still climbing: val_unseen_house SR / SPL, all 1,520 episodes, seed 0, table3's configs trained on
+    # (results/long-training-fao-synth): RCM 12.0 / 8.6 at 300, 34.3 / 26.4 at 1,500, 36.6 / 27.6 at 1,950;
+    # AuxRN 23.4 / 17.9 at 300, 38.8 / 29.7 at 1,500; Speaker-Follower 12.6 / 8.9 at 300, 28.6 / 22.8 at 1,500;
+    # GBE level from 300 (43.0 / 24.2; 47.2 / 27.0 at 2,400). Evaluations every 250 iterations on 300 episodes per
+    # split (selection on val_unseen_house), the final one on every episode.
+    "long": Budget(
+        "long", "default", 3000, 16, eval_every=250, eval_max_episodes=300, minutes=420, speaker_iterations=900
+    ),
     # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split, the learning rate decayed (cosine)
     # to 0. GBE trains at 24.8 episodes/s on fao-synth with the demo's weights and idle cores (3fe6467; 1.66x the
     # 6a83043 code at a5db812, the other core busy); fao-reverie's longer episodes are slower (about 13 episodes/s
