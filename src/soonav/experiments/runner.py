@@ -199,6 +199,13 @@ def _watching_aside(saved: dict, wanted: dict) -> dict:
     return {**saved, "train": train | {k: wanted["train"][k] for k in WATCHING if k in wanted["train"]}}
 
 
+def _same_config(saved: dict, wanted: dict) -> bool:
+    """Whether a run's saved config, read with today's fields (each added one at its default), is ``wanted`` but
+    for where it is saved and how it is watched."""
+    upgraded = {**to_dict(from_dict(RunConfig, saved)), "out": wanted["out"]}
+    return _watching_aside(upgraded, wanted) == wanted
+
+
 def _finished(run_dir: Path, config: RunConfig) -> dict | None:
     """The metrics of an identical finished run in ``run_dir`` (re-used instead of retraining).
 
@@ -210,8 +217,7 @@ def _finished(run_dir: Path, config: RunConfig) -> dict | None:
             saved, wanted = read_json(run_dir / "config.json"), to_dict(config)
             if run_digest(saved, Path(config.data)) != run_digest(wanted, Path(config.data)):
                 return None
-            upgraded = {**to_dict(from_dict(RunConfig, saved)), "out": saved.get("out")}
-            if _watching_aside(upgraded, wanted) == wanted:
+            if _same_config(saved, wanted):
                 return read_json(run_dir / "metrics.json")
     except Exception:  # an unreadable earlier run is simply trained again
         return None
@@ -233,9 +239,7 @@ def _finished_before(runs: Path, config: RunConfig, seed: int) -> tuple[Path, di
             saved = read_json(run_dir / "config.json")
             if run_dir.name != f"{config.agent_name}-{run_digest(saved, Path(config.data))}-seed{seed}":
                 continue
-            upgraded = to_dict(from_dict(RunConfig, saved))
-            upgraded["out"] = wanted["out"]
-            if _watching_aside(upgraded, wanted) == wanted:
+            if _same_config(saved, wanted):
                 return run_dir, read_json(run_dir / "metrics.json")
         except Exception:  # an unreadable earlier run is simply not re-used
             continue
