@@ -299,6 +299,32 @@ def test_data_seeds_train_on_several_generated_benchmarks_and_pool_them(cache, c
     assert "needs generated data" in capsys.readouterr().err
 
 
+def test_a_report_of_the_finished_runs_trains_nothing_and_names_what_is_missing(cache, capsys):
+    out, runs = cache / "suite", cache / "suite" / "runs"
+    args = ["benchmark", "granularity", "--budget", "tiny", "--seeds", "2", "--jobs", "1", "--runs", str(runs),
+            "agent.hidden=16", "env.max_steps=6"]  # fmt: skip
+    assert main([*args, "--finished-only", "--out", str(out / "none")]) == 2  # nothing finished yet
+    assert "no finished run" in capsys.readouterr().err and not list(runs.glob("*/DONE"))
+    assert main([*args, "--out", str(out / "full")]) == 0
+    full = json.loads((out / "full" / "report.json").read_text())
+    assert full["missing"] == [] and full["seconds"] > 0
+    cut = next(r for r in full["runs"] if r["label"] == full["rows"][1]["label"] and r["seed"] == 1)
+    (Path(cut["run_dir"]) / "DONE").unlink()  # a suite stopped part way: this run is unfinished
+    capsys.readouterr()
+    assert main([*args, "--finished-only", "--out", str(out / "partial")]) == 0
+    text = capsys.readouterr().out
+    assert f"{cut['label']} (seed 1): not finished" in text and text.count("re-used the finished run") == 7
+    assert not (Path(cut["run_dir"]) / "DONE").exists()  # not trained again
+    part = json.loads((out / "partial" / "report.json").read_text())
+    assert part["missing"] == [f"{cut['label']} (seed 1)"] and part["seconds"] is None
+    assert [r["seeds"] for r in part["rows"]] == [2, 1, 2, 2] and len(part["runs"]) == 7
+    kept = next(r for r in full["rows"] if r["label"] == cut["label"])["splits"]["test"]["SR"]["values"]
+    assert part["rows"][1]["splits"]["test"]["SR"]["values"] == kept[:1]  # the finished seed's own scores
+    md = (out / "partial" / "report.md").read_text()
+    assert "**Partial: 7 of 8 runs finished**" in md and f"Not finished: {cut['label']} (seed 1)." in md
+    assert "Wall time: none" in md
+
+
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_speaker_follower_rows_train_their_speaker_and_its_items_first(cache, capsys, jobs):
     from soonav.datasets.fao import read_fao

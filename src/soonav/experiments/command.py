@@ -11,7 +11,7 @@ from soonav.data import Benchmark
 from soonav.errors import SoonavError
 from soonav.experiments.recipes import BUDGETS, RECIPES, get_budget, get_recipe
 from soonav.experiments.report import write_report
-from soonav.experiments.runner import column_splits, resolve_data, run_recipe, summarise
+from soonav.experiments.runner import column_splits, missing_runs, resolve_data, run_recipe, summarise
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,6 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="paper_rows_only",
         action="store_true",
         help="leave out the rows beyond the paper (the graph transformer), as soonav demo does",
+    )
+    b.add_argument(
+        "--finished-only",
+        action="store_true",
+        help="train nothing: report the runs already finished under --runs (a suite part way through; the report "
+        "lists what is missing)",
     )
     b.set_defaults(func=run_benchmark, outputs={"out": True, "runs": True})
 
@@ -91,15 +97,22 @@ def run_benchmark(args: argparse.Namespace) -> int:
     benches = [Benchmark.open(d) for d in bench_dirs]
     splits = column_splits(recipe, benches[0])
     runs = Path(args.runs) if args.runs else out / "runs"
+    train = not getattr(args, "finished_only", False)
     results = []
     for k, bench_dir in enumerate(bench_dirs):
         if data_seeds > 1:
             print(f"data seed {k}: {bench_dir}", flush=True)
-        results += run_recipe(recipe, bench_dir, args.seeds, budget, runs, args.overrides, jobs=args.jobs, data_seed=k)
+        results += run_recipe(
+            recipe, bench_dir, args.seeds, budget, runs, args.overrides, jobs=args.jobs, data_seed=k, train=train
+        )
+    missing = missing_runs(recipe, results, args.seeds, data_seeds)
+    if not results:
+        raise SoonavError(f"no finished run of this recipe under {runs} (--finished-only trains nothing)")
     rows = summarise(results, recipe, splits)
     md, table = write_report(
-        recipe, rows, results, benches[0], splits, budget, args.seeds, out, time.perf_counter() - started, data_seeds
-    )
+        recipe, rows, results, benches[0], splits, budget, args.seeds, out, time.perf_counter() - started, data_seeds,
+        missing=missing,
+    )  # fmt: skip
     print()
     print(recipe.title)
     print(table)

@@ -294,6 +294,20 @@ def episode_pictures(result: RunResult, bench: Benchmark, split: str, out: Path,
     return paths
 
 
+def partial_note(rows: Sequence[dict], missing: Sequence[str], per_row: int) -> list[str]:
+    """Markdown lines saying a report is partial: each row's finished runs and the runs still missing (none
+    when nothing is missing)."""
+    if not missing:
+        return []
+    counts = ", ".join(f"{r['label']} {r['seeds']}" for r in rows)
+    return [
+        f"**Partial: {sum(r['seeds'] for r in rows)} of {len(rows) * per_row} runs finished** "
+        f"(of {per_row} a row: {counts}). A row's mean, spread and interval are over its finished runs only, and a "
+        f"finding between rows of different runs compares unequal seeds. Not finished: {'; '.join(missing)}.",
+        "",
+    ]
+
+
 def write_report(
     recipe: Recipe,
     rows: list[dict],
@@ -305,8 +319,12 @@ def write_report(
     out: Path,
     seconds: float,
     data_seeds: int = 1,
+    missing: Sequence[str] = (),
 ) -> tuple[Path, str]:
-    """Write ``report.md``, ``report.json`` and the figures; returns the markdown path and the text table."""
+    """Write ``report.md``, ``report.json`` and the figures; returns the markdown path and the text table.
+
+    ``missing`` names the recipe's runs not finished yet (``soonav benchmark --finished-only``): the report then
+    says it is partial, row by row, and gives no wall time."""
     findings = []
     for split in splits:
         values = episode_values(results, bench, split, recipe.metrics)
@@ -329,8 +347,13 @@ def write_report(
         f"Budget `{budget.name}`: {budget.iterations} iterations of batch {budget.batch_size} per run; "
         f"{seeds} seed(s) x {data_seeds} data seed(s)"
         f"{' (mean ± standard deviation over every run)' if seeds * data_seeds > 1 else ''}. "
-        f"Wall time {seconds / 60:.1f} min.",
+        + (
+            "Wall time: none (a report of the runs finished so far)."
+            if missing
+            else f"Wall time {seconds / 60:.1f} min."
+        ),
         "",
+        *partial_note(rows, missing, seeds * data_seeds),
         "## soonav",
         "",
         format_markdown_table(ours, recipe, splits),
@@ -383,7 +406,8 @@ def write_report(
             "budget": budget.name,
             "seeds": seeds,
             "data_seeds": data_seeds,
-            "seconds": seconds,
+            "seconds": None if missing else seconds,
+            "missing": list(missing),
             "splits": list(splits),
             "metrics": list(recipe.metrics),
             "rows": rows,

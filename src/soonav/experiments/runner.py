@@ -347,10 +347,12 @@ def run_recipe(
     log: Callable[[str], None] = print,
     jobs: int = 1,
     data_seed: int = 0,
+    train: bool = True,
 ) -> list[RunResult]:
     """Train every variant for seeds 0..seeds-1 and return the results in recipe order.
 
-    Identical finished runs under ``runs`` are re-used. A row with :attr:`Variant.augment` first trains
+    Identical finished runs under ``runs`` are re-used; ``train=False`` trains nothing and returns the finished
+    runs only (a report of a suite part way through: the missing (variant, seed) pairs are logged). A row with :attr:`Variant.augment` first trains
     its speaker and writes the speaker's items (once: later rows and recipes re-use both). ``jobs`` > 1
     trains that many runs at once in worker processes (one torch thread each; per-run progress bars are
     then replaced by a line per finished run), each starting once what it needs is done.
@@ -376,6 +378,9 @@ def run_recipe(
                 variant, seed, Path(config.out), done["final"]["splits"], done.get("history", []), 0.0, True
             )
             log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
+            continue
+        if not train:
+            log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): not finished (no DONE in {config.out})")
             continue
         known = {t.key for t in pending}
         pending += [t for t in stages if t.key not in known]  # two rows on one speaker share its tasks
@@ -445,7 +450,7 @@ def run_recipe(
                     done_keys.add(task.key)
     for r in results.values():
         r.bench, r.data_seed = bench, data_seed
-    return [results[k] for k in range(len(jobs_list))]
+    return [results[k] for k in range(len(jobs_list)) if k in results]
 
 
 def _minutes(seconds: float) -> str:
@@ -470,3 +475,15 @@ def summarise(results: Sequence[RunResult], recipe: Recipe, splits: Sequence[str
                 }
         rows.append({"label": variant.label, "agent": variant.agent, "seeds": len(runs), "splits": cells})
     return rows
+
+
+def missing_runs(recipe: Recipe, results: Sequence[RunResult], seeds: int, data_seeds: int) -> list[str]:
+    """The (variant, seed, data seed) runs of a recipe that ``results`` lack, as ``label (seed s, data seed k)``."""
+    have = {(r.variant.label, r.seed, r.data_seed) for r in results}
+    return [
+        f"{v.label} (seed {s}" + (f", data seed {k})" if data_seeds > 1 else ")")
+        for k in range(data_seeds)
+        for v in recipe.variants
+        for s in range(seeds)
+        if (v.label, s, k) not in have
+    ]
