@@ -272,6 +272,27 @@ def test_the_longest_runs_train_first_and_ties_keep_their_order() -> None:
     assert training_order(["speaker_follower", "rcm"]) == [1, 0] and training_order(["gbe", "gbe_no_ge"]) == [0, 1]
 
 
+def test_a_suites_eta_weighs_its_tasks_by_their_expected_time(tmp_path) -> None:
+    from soonav.experiments.recipes import BUDGETS, Variant
+    from soonav.experiments.runner import Task, run_config, task_cost
+
+    long = BUDGETS["long"]
+
+    def task(agent: str) -> Task:
+        return Task(agent, agent, config=run_config(Variant(agent, agent), 0, tmp_path, tmp_path, long, []))
+
+    speaker, augment = task("speaker"), Task("items", "items", augment=("s", "b", 4000, 0))
+    followers = [task(a) for a in ("speaker_follower", "rcm", "auxrn", "gbe_no_ge", "gbe")]
+    assert speaker.config is not None and speaker.config.train.iterations == long.speaker_iterations
+    assert task_cost(augment) < task_cost(speaker) < task_cost(followers[0]) < task_cost(followers[-1])
+    assert task_cost(task("random")) < task_cost(augment)  # no training: its final evaluation only
+    # table3 at `long` on one worker, seed 0: once its speaker stage is done, the ETA is that stage's time
+    # times the rest over it, about 48x (a count of tasks would say 6x)
+    suite = [speaker, augment, *followers]
+    rest = sum(task_cost(t) for t in suite[1:]) / task_cost(speaker)
+    assert rest > 25 and task_cost(followers[-1]) == pytest.approx(1.52 * long.iterations / 400)
+
+
 def test_a_few_runs_on_several_workers_train_in_the_order_that_ends_first() -> None:
     from soonav.experiments.runner import TRAINING_COST, schedule_end, training_order
 

@@ -154,7 +154,11 @@ TRAINING_COST = {
     "gbe_no_ge": 1.52,
     "gbe": 1.52,
     "graph_transformer": 5.2,  # benchmarks/train.py beside GBE on the same busy cores: 5.7 vs 19.5 episodes/s
+    "speaker": 0.45,  # a speaker stage: 900 iterations in 3m20s (fao-synth, the other core training)
 }
+
+#: A speaker's augmented items (4,000 fao-synth items in 29-46 s), in the units of :data:`TRAINING_COST`.
+AUGMENT_COST = 0.15
 
 
 def schedule_end(costs: Sequence[float], workers: int) -> float:
@@ -296,6 +300,14 @@ class Task:
     result: int | None = None  # index of the recipe's (variant, seed) this run is the row of
 
 
+def task_cost(task: Task) -> float:
+    """A task's expected time in the units of :data:`TRAINING_COST` (400 iterations; fewer cost their
+    evaluations, as much as 400 do): what a suite's ETA weighs finished and waiting tasks by."""
+    if task.config is None:
+        return AUGMENT_COST
+    return TRAINING_COST.get(task.config.agent_name, 1.0) * max(task.config.train.iterations, 400) / 400
+
+
 def _augment_job(speaker_dir: str, bench_dir: str, paths: int, seed: int, out: str) -> float:
     """Write a speaker run's augmented items (in a worker process for ``--jobs``) and, beside them in
     ``<out>.log``, what ``soonav data augment`` prints (the speaker's validation NLL); returns its seconds."""
@@ -392,16 +404,19 @@ def run_recipe(
     rows = [rows[i] for i in training_order([jobs_list[t.result][0].agent for t in rows], jobs)]
     order = first + rows
     started = time.perf_counter()
+    total_cost, done_cost = sum(task_cost(t) for t in order), 0.0
 
     def finished(task: Task, outcome: tuple | float, n: int) -> None:
+        nonlocal done_cost
         seconds = outcome if isinstance(outcome, float) else outcome[2]
         if task.result is not None:
             assert task.config is not None and isinstance(outcome, tuple)
             variant, seed = jobs_list[task.result]
             results[task.result] = RunResult(variant, seed, Path(task.config.out), outcome[0], outcome[1], seconds)
         elapsed = time.perf_counter() - started
+        done_cost += task_cost(task)  # the rate so far, in expected-time units: a speaker stage says little of a run
         log(f"[{n}/{len(order)}] finished {task.label} in {_minutes(seconds)}  (elapsed {_minutes(elapsed)}, "
-            f"ETA {_minutes(elapsed / n * (len(order) - n))})")  # fmt: skip
+            f"ETA {_minutes(elapsed / done_cost * max(total_cost - done_cost, 0.0))})")  # fmt: skip
 
     if jobs <= 1:
         from soonav.training.trainer import Trainer
