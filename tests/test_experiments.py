@@ -291,6 +291,18 @@ def test_a_suites_eta_weighs_its_tasks_by_their_expected_time(tmp_path) -> None:
     suite = [speaker, augment, *followers]
     rest = sum(task_cost(t) for t in suite[1:]) / task_cost(speaker)
     assert rest > 25 and task_cost(followers[-1]) == pytest.approx(1.52 * long.iterations / 400)
+    # a run the suite resumes costs the iterations its last checkpoint has not trained
+    import numpy as np
+    import torch
+
+    from soonav.training.checkpoint import save_checkpoint
+
+    gbe = followers[-1].config
+    assert gbe is not None
+    last = Path(gbe.out) / "checkpoints" / "last.pt"
+    last.parent.mkdir(parents=True)
+    save_checkpoint(last, torch.nn.Linear(1, 1), None, 2000, np.random.default_rng())
+    assert task_cost(followers[-1]) == pytest.approx(1.52 * 1000 / 400)
 
 
 def test_a_few_runs_on_several_workers_train_in_the_order_that_ends_first() -> None:

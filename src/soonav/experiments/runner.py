@@ -21,6 +21,7 @@ from soonav.data import Benchmark, resolve_benchmark
 from soonav.errors import SoonavError
 from soonav.experiments.recipes import Budget, Recipe, Variant
 from soonav.io import read_json, write_text
+from soonav.training.checkpoint import load_checkpoint
 from soonav.training.trainer import selection_split
 
 
@@ -302,10 +303,18 @@ class Task:
 
 def task_cost(task: Task) -> float:
     """A task's expected time in the units of :data:`TRAINING_COST` (400 iterations; fewer cost their
-    evaluations, as much as 400 do): what a suite's ETA weighs finished and waiting tasks by."""
+    evaluations, as much as 400 do), less the iterations its last checkpoint already holds (a run a suite
+    resumes): what a suite's ETA weighs finished and waiting tasks by."""
     if task.config is None:
         return AUGMENT_COST
-    return TRAINING_COST.get(task.config.agent_name, 1.0) * max(task.config.train.iterations, 400) / 400
+    iterations = task.config.train.iterations
+    last = Path(task.config.out) / "checkpoints" / "last.pt"
+    if last.exists():
+        try:
+            iterations -= min(int(load_checkpoint(last)["step"]), iterations)
+        except Exception:  # an unreadable checkpoint: the run trains afresh
+            pass
+    return TRAINING_COST.get(task.config.agent_name, 1.0) * max(iterations, 400) / 400
 
 
 def _augment_job(speaker_dir: str, bench_dir: str, paths: int, seed: int, out: str) -> float:
@@ -404,7 +413,8 @@ def run_recipe(
     rows = [rows[i] for i in training_order([jobs_list[t.result][0].agent for t in rows], jobs)]
     order = first + rows
     started = time.perf_counter()
-    total_cost, done_cost = sum(task_cost(t) for t in order), 0.0
+    costs = {t.key: task_cost(t) for t in order}  # before any trains: a resumed run costs what it has left
+    total_cost, done_cost = sum(costs.values()), 0.0
 
     def finished(task: Task, outcome: tuple | float, n: int) -> None:
         nonlocal done_cost
@@ -414,7 +424,7 @@ def run_recipe(
             variant, seed = jobs_list[task.result]
             results[task.result] = RunResult(variant, seed, Path(task.config.out), outcome[0], outcome[1], seconds)
         elapsed = time.perf_counter() - started
-        done_cost += task_cost(task)  # the rate so far, in expected-time units: a speaker stage says little of a run
+        done_cost += costs[task.key]  # the rate so far, in expected-time units: a speaker stage says little of a run
         log(f"[{n}/{len(order)}] finished {task.label} in {_minutes(seconds)}  (elapsed {_minutes(elapsed)}, "
             f"ETA {_minutes(elapsed / done_cost * max(total_cost - done_cost, 0.0))})")  # fmt: skip
 
