@@ -373,8 +373,9 @@ def run_recipe(
     """Train every variant for seeds 0..seeds-1 and return the results in recipe order.
 
     Identical finished runs under ``runs`` are re-used; ``train=False`` trains nothing and returns the finished
-    runs only (a report of a suite part way through: the missing (variant, seed) pairs are logged). A row with :attr:`Variant.augment` first trains
-    its speaker and writes the speaker's items (once: later rows and recipes re-use both). ``jobs`` > 1
+    runs only (a report of a suite part way through: the missing (variant, seed) pairs are logged). A row with
+    :attr:`Variant.augment` first trains its speaker and writes the speaker's items (once: later rows and recipes
+    re-use both). ``jobs`` > 1
     trains that many runs at once in worker processes (one torch thread each; per-run progress bars are
     then replaced by a line per finished run), each starting once what it needs is done.
     """
