@@ -337,7 +337,9 @@ def test_a_report_of_the_finished_runs_trains_nothing_and_names_what_is_missing(
     args = ["benchmark", "granularity", "--budget", "tiny", "--seeds", "2", "--jobs", "1", "--runs", str(runs),
             "agent.hidden=16", "env.max_steps=6"]  # fmt: skip
     assert main([*args, "--finished-only", "--out", str(out / "none")]) == 2  # nothing finished yet
-    assert "no finished run" in capsys.readouterr().err and not list(runs.glob("*/DONE"))
+    said = capsys.readouterr()
+    assert "no finished run" in said.err and not list(runs.glob("*/DONE"))
+    assert said.out.count("): not finished (not started: ") == 8
     assert main([*args, "--out", str(out / "full")]) == 0
     full = json.loads((out / "full" / "report.json").read_text())
     assert full["missing"] == [] and full["seconds"] > 0
@@ -346,7 +348,8 @@ def test_a_report_of_the_finished_runs_trains_nothing_and_names_what_is_missing(
     capsys.readouterr()
     assert main([*args, "--finished-only", "--out", str(out / "partial")]) == 0
     text = capsys.readouterr().out
-    assert f"{cut['label']} (seed 1): not finished" in text and text.count("re-used the finished run") == 7
+    assert f"{cut['label']} (seed 1): not finished (at iteration 4 of 4: " in text  # its last.pt: it would resume
+    assert text.count("re-used the finished run") == 7
     assert not (Path(cut["run_dir"]) / "DONE").exists()  # not trained again
     part = json.loads((out / "partial" / "report.json").read_text())
     assert part["missing"] == [f"{cut['label']} (seed 1)"] and part["seconds"] is None

@@ -301,6 +301,17 @@ class Task:
     result: int | None = None  # index of the recipe's (variant, seed) this run is the row of
 
 
+def trained_iterations(run_dir: Path) -> int:
+    """The iterations an unfinished run's last checkpoint holds (where a suite resumes it; 0: none)."""
+    last = run_dir / "checkpoints" / "last.pt"
+    if not last.exists():
+        return 0
+    try:
+        return int(load_checkpoint(last)["step"])
+    except Exception:  # an unreadable checkpoint: the run trains afresh
+        return 0
+
+
 def task_cost(task: Task) -> float:
     """A task's expected time in the units of :data:`TRAINING_COST` (400 iterations; fewer cost their
     evaluations, as much as 400 do), less the iterations its last checkpoint already holds (a run a suite
@@ -308,12 +319,7 @@ def task_cost(task: Task) -> float:
     if task.config is None:
         return AUGMENT_COST
     iterations = task.config.train.iterations
-    last = Path(task.config.out) / "checkpoints" / "last.pt"
-    if last.exists():
-        try:
-            iterations -= min(int(load_checkpoint(last)["step"]), iterations)
-        except Exception:  # an unreadable checkpoint: the run trains afresh
-            pass
+    iterations -= min(trained_iterations(Path(task.config.out)), iterations)
     return TRAINING_COST.get(task.config.agent_name, 1.0) * max(iterations, 400) / 400
 
 
@@ -402,7 +408,9 @@ def run_recipe(
             log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
             continue
         if not train:
-            log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): not finished (no DONE in {config.out})")
+            at = trained_iterations(Path(config.out))
+            state = f"at iteration {at} of {config.train.iterations}" if at else "not started"
+            log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): not finished ({state}: {config.out})")
             continue
         known = {t.key for t in pending}
         pending += [t for t in stages if t.key not in known]  # two rows on one speaker share its tasks
