@@ -63,6 +63,9 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     # a second run re-uses the finished runs instead of training again
     assert main(["demo", "--budget", "tiny", "--out", str(out)]) == 0
     assert capsys.readouterr().out.count("re-used the finished run") == len(DEMO.variants)
+    n = len(DEMO.variants)  # the wall time is this command's: it says the re-used runs' training is not in it
+    assert f"(this command; {n} of {n} runs re-used, their training not counted)." in (out / "report.md").read_text()
+    assert "re-used" not in md.split("Wall time")[1].split("\n")[0]  # the first command trained every run
     # another recipe sharing the runs folder re-uses the identical GBE run (both modalities on)
     args = ["benchmark", "modalities", "--budget", "tiny", "--runs", str(out / "runs"), "--out", str(cache / "mod")]
     assert main(args) == 0

@@ -294,6 +294,13 @@ def episode_pictures(result: RunResult, bench: Benchmark, split: str, out: Path,
     return paths
 
 
+def reused_note(results: Sequence[RunResult]) -> str:
+    """What a report's wall time leaves out: `` (this command; N of M runs re-used, their training not
+    counted)`` when runs were re-used from earlier commands (a suite resumed across sessions), else nothing."""
+    reused = sum(r.reused for r in results)
+    return f" (this command; {reused} of {len(results)} runs re-used, their training not counted)" if reused else ""
+
+
 def partial_note(rows: Sequence[dict], missing: Sequence[str], per_row: int) -> list[str]:
     """Markdown lines saying a report is partial: each row's finished runs and the runs still missing (none
     when nothing is missing)."""
@@ -350,7 +357,7 @@ def write_report(
         + (
             "Wall time: none (a report of the runs finished so far)."
             if missing
-            else f"Wall time {seconds / 60:.1f} min."
+            else f"Wall time {seconds / 60:.1f} min{reused_note(results)}."
         ),
         "",
         *partial_note(rows, missing, seeds * data_seeds),
