@@ -276,8 +276,12 @@ def test_the_longest_runs_train_first_and_ties_keep_their_order() -> None:
 
 
 def test_a_suites_eta_weighs_its_tasks_by_their_expected_time(tmp_path) -> None:
+    import numpy as np
+    import torch
+
     from soonav.experiments.recipes import BUDGETS, Variant
     from soonav.experiments.runner import Task, run_config, task_cost
+    from soonav.training.checkpoint import save_checkpoint
 
     long = BUDGETS["long"]
 
@@ -293,13 +297,8 @@ def test_a_suites_eta_weighs_its_tasks_by_their_expected_time(tmp_path) -> None:
     # times the rest over it, about 48x (a count of tasks would say 6x)
     suite = [speaker, augment, *followers]
     rest = sum(task_cost(t) for t in suite[1:]) / task_cost(speaker)
-    assert rest > 25 and task_cost(followers[-1]) == pytest.approx(1.52 * long.iterations / 400)
+    assert 45 < rest < 50 and task_cost(followers[-1]) == pytest.approx(1.52 * long.iterations / 400)
     # a run the suite resumes costs the iterations its last checkpoint has not trained
-    import numpy as np
-    import torch
-
-    from soonav.training.checkpoint import save_checkpoint
-
     gbe = followers[-1].config
     assert gbe is not None
     last = Path(gbe.out) / "checkpoints" / "last.pt"
