@@ -66,6 +66,10 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
     n = len(DEMO.variants)  # the wall time is this command's: it says the re-used runs' training is not in it
     assert f"(this command; {n} of {n} runs re-used, their training not counted)." in (out / "report.md").read_text()
     assert "re-used" not in md.split("Wall time")[1].split("\n")[0]  # the first command trained every run
+    own = [r["run_seconds"] for r in report["runs"]]  # each run's own time, also when it is re-used
+    assert all(s > 0 for s in own) and "Training time of the runs: " in md
+    again = json.loads((out / "report.json").read_text())["runs"]
+    assert [r["run_seconds"] for r in again] == own and all(r["reused"] for r in again)
     # another recipe sharing the runs folder re-uses the identical GBE run (both modalities on)
     args = ["benchmark", "modalities", "--budget", "tiny", "--runs", str(out / "runs"), "--out", str(cache / "mod")]
     assert main(args) == 0

@@ -77,12 +77,41 @@ def test_resume_equals_uninterrupted(agent: str, bench_dir: Path, tmp_path: Path
     whole.fit()
     first = Trainer(_config(bench_dir, tmp_path / "split", agent, "train.iterations=3", *common))
     first.fit()
+    kept = load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt")["extra"]["seconds"]
+    assert 0 < kept <= json.loads((tmp_path / "split" / "metrics.json").read_text())["seconds"]
     resumed = Trainer(_config(bench_dir, tmp_path / "split", agent, "train.iterations=6", *common), resume=True)
     assert resumed.step == 3
+    assert resumed.seconds_before == kept  # the run's own training time carries across the resume
     resumed.fit()
+    assert json.loads((tmp_path / "split" / "metrics.json").read_text())["seconds"] > kept
     a, b = (load_checkpoint(t.run_dir / "checkpoints" / "last.pt")["model"] for t in (whole, resumed))
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert whole.optimizer.state_dict()["state"].keys() == resumed.optimizer.state_dict()["state"].keys()
+
+
+def test_a_run_resumed_from_a_checkpoint_without_its_time_says_its_time_is_unknown(bench_dir: Path, tmp_path) -> None:
+    from soonav.experiments.recipes import Variant
+    from soonav.experiments.report import training_time_note
+    from soonav.experiments.runner import RunResult
+
+    common = ["train.eval_every=0", "train.checkpoint_every=2"]
+    Trainer(_config(bench_dir, tmp_path / "r", "rcm", "train.iterations=2", *common)).fit()
+    last = tmp_path / "r" / "checkpoints" / "last.pt"
+    state = torch.load(last, weights_only=True)
+    del state["extra"]["seconds"]  # as a checkpoint written before the time was kept
+    torch.save(state, last)
+    resumed = Trainer(_config(bench_dir, tmp_path / "r", "rcm", "train.iterations=3", *common), resume=True)
+    resumed.fit()
+    assert resumed.seconds is None  # this process's part alone is not the run's time
+    assert json.loads((tmp_path / "r" / "metrics.json").read_text())["seconds"] is None
+    runs = [RunResult(Variant("RCM", "rcm"), k, tmp_path, {}, run_seconds=s) for k, s in enumerate([None, 90.0, 30.0])]
+    assert training_time_note(runs) == (
+        " Training time of the runs: 2.0 min (each run's own, across resumes; 1 run(s) predate the record and are "
+        "not in it)."
+    )
+    assert training_time_note(runs[:1]) == "" and training_time_note(runs[1:2]).endswith(
+        "1.5 min (each run's own, across resumes)."
+    )
 
 
 def test_lr_schedule_warms_up_decays_keeps_snapshots_and_resumes(bench_dir: Path, tmp_path: Path) -> None:

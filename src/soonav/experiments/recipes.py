@@ -118,10 +118,11 @@ BUDGETS = {
     # long: 3,000 x 16 = 48k episodes, 12 epochs of fao-synth's 4,000 training episodes, at the constant rate: the
     # fao-synth budget for the final tables. At `short` the baselines are still climbing: val_unseen_house SR / SPL,
     # all 1,520 episodes, seed 0, table3's configs trained on (results/long-training-fao-synth): RCM 12.0 / 8.6 at
-    # 300, 34.3 / 26.4 at 1,500, 43.8 / 32.7 at 3,000; AuxRN 23.4 / 17.9 at 300, level at 37-41 / 29-32 from 1,350;
-    # Speaker-Follower 12.6 / 8.9 at 300, 35.1 / 27.2 at 2,550; GBE level from 300 (43.0 / 24.2; 47.2 / 27.0 at
-    # 2,400); every agent level by 3,000 (RCM 35-44 from 2,400 to 4,500, SF 27-36 to 4,500). Evaluations every 250 on 300
-    # episodes per split (selection on val_unseen_house), the final one on every episode.
+    # 300, 34.3 / 26.4 at 1,500, 43.8 / 32.7 at 3,000; AuxRN 23.4 / 17.9 at 300, level at 37-44 / 29-33 from 1,350
+    # to 3,000; Speaker-Follower 12.6 / 8.9 at 300, 35.1 / 27.2 at 2,550; GBE level from 300 (43.0 / 24.2; 47.2 / 27.0
+    # at 2,400); every agent level by 3,000 and none climbing after it (RCM 35-44 from 2,400 to 4,500, SF 27-36 to
+    # 4,500). Evaluations every 250 on 300 episodes per split (selection on val_unseen_house), the final one on every
+    # episode.
     "long": Budget(
         "long", "default", 3000, 16, eval_every=250, eval_max_episodes=300, minutes=420, speaker_iterations=900
     ),

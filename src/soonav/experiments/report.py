@@ -301,6 +301,19 @@ def reused_note(results: Sequence[RunResult]) -> str:
     return f" (this command; {reused} of {len(results)} runs re-used, their training not counted)" if reused else ""
 
 
+def training_time_note(results: Sequence[RunResult]) -> str:
+    """`` Training time of the runs: X h`` (or min) summed over each run's own record (across resumes and
+    sessions), saying how many runs predate the record; nothing when none has one."""
+    known = [r.run_seconds for r in results if r.run_seconds is not None]
+    if not known:
+        return ""
+    total = sum(known)
+    amount = f"{total / 3600:.1f} h" if total >= 3600 else f"{total / 60:.1f} min"
+    text = f" Training time of the runs: {amount} (each run's own, across resumes"
+    unknown = len(results) - len(known)
+    return text + (f"; {unknown} run(s) predate the record and are not in it)." if unknown else ").")
+
+
 def partial_note(rows: Sequence[dict], missing: Sequence[str], per_row: int) -> list[str]:
     """Markdown lines saying a report is partial: each row's finished runs and the runs still missing (none
     when nothing is missing)."""
@@ -358,7 +371,8 @@ def write_report(
             "Wall time: none (a report of the runs finished so far)."
             if missing
             else f"Wall time {seconds / 60:.1f} min{reused_note(results)}."
-        ),
+        )
+        + training_time_note(results),
         "",
         *partial_note(rows, missing, seeds * data_seeds),
         "## soonav",
@@ -425,6 +439,7 @@ def write_report(
                     "data_seed": r.data_seed,
                     "run_dir": str(r.run_dir),
                     "seconds": r.seconds,
+                    "run_seconds": r.run_seconds,
                     "reused": r.reused,
                 }
                 for r in results

@@ -38,6 +38,8 @@ class RunResult:
     reused: bool = False
     bench: Benchmark | None = field(default=None, repr=False)  # the data it ran on (one per data seed)
     data_seed: int = 0
+    #: The run's own training time, across resumes and sessions (its metrics.json; None for a run that predates it).
+    run_seconds: float | None = None
 
 
 def resolve_data(recipe: Recipe, data: str, budget: Budget, root: str | None = None, seed: int = 0) -> Path:
@@ -403,8 +405,9 @@ def run_recipe(
             config.out, done = str(earlier[0]), earlier[1]
         if done is not None:
             results[k] = RunResult(
-                variant, seed, Path(config.out), done["final"]["splits"], done.get("history", []), 0.0, True
-            )
+                variant, seed, Path(config.out), done["final"]["splits"], done.get("history", []), 0.0, True,
+                run_seconds=done.get("seconds"),
+            )  # fmt: skip
             log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
             continue
         if not train:
@@ -431,7 +434,10 @@ def run_recipe(
         if task.result is not None:
             assert task.config is not None and isinstance(outcome, tuple)
             variant, seed = jobs_list[task.result]
-            results[task.result] = RunResult(variant, seed, Path(task.config.out), outcome[0], outcome[1], seconds)
+            own = read_json(Path(task.config.out) / "metrics.json").get("seconds")
+            results[task.result] = RunResult(
+                variant, seed, Path(task.config.out), outcome[0], outcome[1], seconds, run_seconds=own
+            )
         elapsed = time.perf_counter() - started
         done_cost += costs[task.key]  # the rate so far, in expected-time units: a speaker stage says little of a run
         log(f"[{n}/{len(order)}] finished {task.label} in {_minutes(seconds)}  (elapsed {_minutes(elapsed)}, "

@@ -211,9 +211,20 @@ class Trainer:
         self.best = -math.inf
         self.best_step = -1
         self.history: list[dict] = []
+        #: Training time of the kept work before this process (a resumed run's; None: a checkpoint without it).
+        self.seconds_before: float | None = 0.0
+        self.clock = time.perf_counter()  # when this process's part began (fit resets it)
         if resume:
             self._resume(self.run_dir / "checkpoints" / "last.pt")
         self.writer = None
+
+    @property
+    def seconds(self) -> float | None:
+        """The run's own training time so far, across resumes (what its checkpoints hold, plus this process's);
+        None for a run resumed from a checkpoint written before the time was kept (never a part called the whole)."""
+        if self.seconds_before is None:
+            return None
+        return self.seconds_before + time.perf_counter() - self.clock
 
     # --- state ----------------------------------------------------------------------------
     def _resume(self, path: Path) -> None:
@@ -227,6 +238,8 @@ class Trainer:
         self.step, self.best = int(state["step"]), float(extra["best"])
         self.best_step = int(extra.get("best_step", -1))
         self.history = json.loads(extra["history"])
+        before = extra.get("seconds")
+        self.seconds_before = None if before is None else float(before)
         self._trim_log()
 
     def _trim_log(self) -> None:
@@ -253,6 +266,7 @@ class Trainer:
             "best": float(self.best),
             "best_step": int(self.best_step),
             "history": json.dumps(self.history),
+            "seconds": self.seconds,
         }
         save_checkpoint(
             self.run_dir / "checkpoints" / f"{name}.pt", self.agent, self.optimizer, self.step, self.generator, extra
@@ -375,6 +389,7 @@ class Trainer:
             disable=not (self.dist.main and t.progress), dynamic_ncols=True,
         )  # fmt: skip
         started, done_eps = time.perf_counter(), 0
+        self.clock = started
         saved = started  # when last.pt was last written
         # several ranks could stop at different iterations and leave the others waiting in a collective: there a
         # signal acts as it always did (the timed checkpoints still bound the loss)
@@ -408,11 +423,8 @@ class Trainer:
         bar.close()
         final = self.final_evaluation()
         if self.dist.main:
-            write_json(
-                self.run_dir / "metrics.json",
-                {"final": final, "best": self.best, "selected": final["selected"], "history": self.history},
-                indent=1,
-            )
+            record = {"final": final, "best": self.best, "selected": final["selected"], "history": self.history}
+            write_json(self.run_dir / "metrics.json", record | {"seconds": self.seconds}, indent=1)
             write_text(self.run_dir / "DONE", f"{self.step}\n")
         if self.writer is not None:
             self.writer.close()
