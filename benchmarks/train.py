@@ -1,4 +1,4 @@
-"""Training episodes per second for each agent on fao-synth, and peak memory (one process per run).
+"""Training episodes per second for each agent on fao-synth (or ``--data``), and peak memory (one process per run).
 
 Counts training episodes (batch size x iterations, after warm-up) over wall time; each
 iteration is the agent's full training pass through the trainer (e.g. GBE: a teacher-forced IL
@@ -12,6 +12,7 @@ alternating runs on the same machine, and the ratio is of their medians.
 
     .venv/bin/python benchmarks/train.py [--agents gbe rcm ...] [--iterations 10] [--batch 16] [--threads 1] [--repeats 2]
         [--weights RUN/checkpoints/best.pt]   # a trained model: the long episodes of real training
+        [--data fao-reverie]                  # real houses (longer episodes, bigger graphs; needs SOONAV_DATA)
 """
 
 from __future__ import annotations
@@ -42,13 +43,14 @@ def measure(
     overrides: list[str],
     warmup: int = 2,
     weights: str = "",
+    data: str = "fao-synth",
 ) -> dict:
-    """Episodes per second of ``agent`` (or its 6a83043 reference) training on fao-synth, and peak RSS."""
+    """Episodes per second of ``agent`` (or its 6a83043 reference) training on ``data``, and peak RSS."""
     from soonav.training.checkpoint import load_checkpoint
     from soonav.training.trainer import Trainer, make_optimizer
 
     cfg = apply_overrides(
-        RunConfig(agent_name=agent, data="fao-synth", out="/tmp/soonav-bench-train"),
+        RunConfig(agent_name=agent, data=data, out="/tmp/soonav-bench-train"),
         [f"train.batch_size={batch}", f"train.threads={threads}", "train.progress=false", "train.tensorboard=false",
          *overrides],
     )  # fmt: skip
@@ -96,6 +98,8 @@ def run_one(agent: str, reference: bool, args: argparse.Namespace) -> dict:
         str(args.threads),
         "--weights",
         args.weights,
+        "--data",
+        args.data,
         "--set",
         *args.overrides,
     ]
@@ -116,13 +120,14 @@ def main() -> None:
         "--weights", default="", help="a trained run's checkpoint (e.g. RUN/checkpoints/best.pt) for both: episodes as "
         "long as in real training (a fresh model's first iterations end early and time too fast)",
     )  # fmt: skip
+    parser.add_argument("--data", default="fao-synth", help="the benchmark to train on (fao-reverie: real houses)")
     parser.add_argument("--one", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--reference", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         torch.manual_seed(0)
         print(json.dumps(measure(args.one, args.iterations, args.batch, args.threads, args.reference, args.overrides,
-                                 weights=args.weights)))  # fmt: skip
+                                 weights=args.weights, data=args.data)))  # fmt: skip
         return
     print(f"{'agent':18s} {'episodes/s':>10s} {'6a83043':>10s} {'ratio':>6s} {'peak RSS':>9s} {'(ref)':>7s}")
     for agent in args.agents:

@@ -478,4 +478,5 @@ def test_the_full_budget_decays_its_learning_rate_and_short_trains_as_before() -
     assert "train.lr_schedule=cosine" in BUDGETS["full"].overrides()
     assert not any(o.startswith("train.lr_schedule") for o in BUDGETS["short"].overrides())
     config = apply_overrides(RunConfig(agent_name="gbe"), list(BUDGETS["full"].overrides()))
-    assert config.train.lr_schedule == "cosine" and config.train.iterations == 6500
+    assert config.train.lr_schedule == "cosine" and config.train.iterations == 1625
+    assert config.train.iterations * config.train.batch_size >= 103_000  # one epoch of fao-reverie's train split

@@ -126,18 +126,18 @@ BUDGETS = {
     "long": Budget(
         "long", "default", 3000, 16, eval_every=250, eval_max_episodes=300, minutes=420, speaker_iterations=900
     ),
-    # full: 6,500 x 16 = 104k episodes, one epoch of fao-reverie's train split, the learning rate decayed (cosine)
-    # to 0. GBE trains at 24.8 episodes/s on fao-synth with the demo's weights and idle cores (3fe6467; 1.66x the
-    # 6a83043 code at a5db812, the other core busy); fao-reverie's longer episodes are slower (about 13 episodes/s
-    # before 24578f9; not re-timed since)
+    # full: 1,625 x 64 = 104k episodes, one epoch of fao-reverie's train split, the learning rate decayed (cosine)
+    # to 0. Batches of 64: GBE trains about 2x the episodes/s of batches of 16 on fao-reverie (fresh models, one
+    # thread: 18.7-20.7 against 8.4-10.8; the graph transformer 7.8-8.1 against 3.7-4.8), and at equal episodes
+    # (48k, cosine) it scores as the batches of 16 did on val_unseen_house (results/batch-size-fao-reverie).
     "full": Budget(
         "full",
         "default",
-        iterations=6500,
-        batch_size=16,
-        eval_every=500,
+        iterations=1625,
+        batch_size=64,
+        eval_every=125,
         eval_max_episodes=0,
-        minutes=600,
+        minutes=300,
         lr_schedule="cosine",
     ),
 }
