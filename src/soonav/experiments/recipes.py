@@ -128,8 +128,11 @@ BUDGETS = {
     ),
     # full: 1,625 x 64 = 104k episodes, one epoch of fao-reverie's train split, the learning rate decayed (cosine)
     # to 0. Batches of 64: GBE trains about 2x the episodes/s of batches of 16 on fao-reverie (fresh models, one
-    # thread: 18.7-20.7 against 8.4-10.8; the graph transformer 7.8-8.1 against 3.7-4.8), and at equal episodes
-    # (48k, cosine) it scores as the batches of 16 did on val_unseen_house (results/batch-size-fao-reverie).
+    # thread: 18.7-20.7 against 8.4-10.8; the graph transformer 7.8-8.1 against 3.7-4.8). At equal episodes (48k,
+    # cosine, 2 seeds; all 3,550 val_unseen_house episodes, results/batch-size-fao-reverie) the runs' selected
+    # models score as the batch-16 runs' did (SR / SPL 17.4 / 9.4 and 15.3 / 7.5 against 15.8 / 8.7 and 16.1 / 7.9);
+    # their last ones are 2.6 SR lower (15.4 and 13.6 against 17.0 and 17.2, inside each other's intervals), so a
+    # learning rate for the larger batch is still to be chosen on val_unseen_house.
     "full": Budget(
         "full",
         "default",
