@@ -20,9 +20,11 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -50,7 +52,7 @@ def measure(
     from soonav.training.trainer import Trainer, make_optimizer
 
     cfg = apply_overrides(
-        RunConfig(agent_name=agent, data=data, out="/tmp/soonav-bench-train"),
+        RunConfig(agent_name=agent, data=data, out=tempfile.mkdtemp(prefix="soonav-bench-train-")),
         [f"train.batch_size={batch}", f"train.threads={threads}", "train.progress=false", "train.tensorboard=false",
          *overrides],
     )  # fmt: skip
@@ -80,6 +82,7 @@ def measure(
         trainer.train_step()
     seconds = time.perf_counter() - start
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    shutil.rmtree(cfg.out, ignore_errors=True)  # a folder of its own: two benchmarks at once don't share a run lock
     return {"episodes_per_s": iterations * batch / seconds, "seconds": seconds, "peak_rss_mb": peak_mb}
 
 
