@@ -13,7 +13,9 @@ the rows keep the command line's order and the first is the reference.
 Each row also splits SR into search and recognition (``StopRecord``): ``reached``, the episodes whose agent made a
 decision on a success viewpoint; ``picked``, of those, the episodes whose highest STOP probability among the
 visited nodes was on one (what DUET's end of an episode stops on); ``AUC``, within an episode, the chance that a
-visited success node's STOP probability beats a visited other node's. Intervals resample objects.
+visited success node's STOP probability beats a visited other node's. Intervals resample objects. And where the
+metres go (``limit``): the share of episodes that ran to ``env.max_steps`` decisions without their own STOP, and the
+TL of those and of the others.
 
     .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt[@key=value,...]... [--split val_unseen_house]
         [--episodes 3550] [--against ITERATION] [--out checkpoints.json]
@@ -176,6 +178,7 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         row = {"checkpoint": str(text), "iteration": int(state["step"]), "episodes": len(trajectories)}
         row.update(summarise(values))
         row["TL"] = sum(lengths) / len(lengths)
+        row["limit"] = decision_limit(record, chosen, trajectories, lengths, env.config.max_steps)
         for metric, by_object in recognition.items():
             flat = [v for vs in by_object.values() for v in vs]
             mean = sum(flat) / len(flat) if flat else float("nan")
@@ -185,11 +188,31 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
             f"{text}: iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
             f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  SFPL {row['SFPL']['mean']:5.1f}  TL {row['TL']:6.1f} m  "
             f"({time.perf_counter() - start:.0f} s)\n    "
-            + "  ".join(f"{m} {row[m]['mean']:5.1f} {fmt(row[m]['ci95'])} ({row[m]['episodes']})" for m in RECOGNITION),
+            + "  ".join(f"{m} {row[m]['mean']:5.1f} {fmt(row[m]['ci95'])} ({row[m]['episodes']})" for m in RECOGNITION)
+            + "\n    "
+            + "at the decision limit {share:.0f}% (TL {tl_limit:.1f} m), by their own STOP TL {tl_own:.1f} m".format(
+                **row["limit"]
+            ),
             flush=True,
         )
         out.append(row)
     return out
+
+
+def decision_limit(
+    record: StopRecord, chosen: list[Episode], trajectories: list, lengths: list[float], max_steps: int
+) -> dict[str, float]:
+    """Where the metres go: the share (%) of episodes that ran to ``env.max_steps`` decisions without stopping
+    (DUET's end walks those back at their last decision) and the mean TL of those and of the ones that stopped."""
+    decided = {ep.episode_id: len(record.decisions.get(ep.episode_id, [])) for ep in chosen}
+    at_limit = np.array([decided[ep.episode_id] >= max_steps for ep in chosen])
+    tl = np.array(lengths)
+    assert len(tl) == len(at_limit) == len(trajectories)
+
+    def mean(x: np.ndarray) -> float:
+        return float(x.mean()) if x.size else float("nan")
+
+    return {"share": 100.0 * mean(at_limit), "tl_limit": mean(tl[at_limit]), "tl_own": mean(tl[~at_limit])}
 
 
 def summarise(values: dict[str, dict[tuple, list[float]]]) -> dict[str, dict]:

@@ -13,14 +13,19 @@ alternating runs on the same machine, and the ratio is of their medians.
     .venv/bin/python benchmarks/train.py [--agents gbe rcm ...] [--iterations 10] [--batch 16] [--threads 1] [--repeats 2]
         [--weights RUN/checkpoints/best.pt]   # a trained model: the long episodes of real training
         [--data fao-reverie]                  # real houses (longer episodes, bigger graphs; needs SOONAV_DATA)
+        [--ranks 2]                           # data parallel instead: N torchrun ranks of batch/N episodes each
+                                              # against one process of the whole batch (same code, same episodes
+                                              # per update; the 6a83043 reference is not run)
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import shutil
+import socket
 import statistics
 import subprocess
 import sys
@@ -83,20 +88,28 @@ def measure(
     seconds = time.perf_counter() - start
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     shutil.rmtree(cfg.out, ignore_errors=True)  # a folder of its own: two benchmarks at once don't share a run lock
-    return {"episodes_per_s": iterations * batch / seconds, "seconds": seconds, "peak_rss_mb": peak_mb}
+    world = trainer.dist.world  # under torchrun every rank trains ``batch`` episodes per update
+    return {"episodes_per_s": iterations * batch * world / seconds, "seconds": seconds, "peak_rss_mb": peak_mb}
 
 
-def run_one(agent: str, reference: bool, args: argparse.Namespace) -> dict:
-    """:func:`measure` in a fresh process (a clean peak RSS)."""
+def run_one(agent: str, reference: bool, args: argparse.Namespace, ranks: int = 1) -> dict:
+    """:func:`measure` in a fresh process (a clean peak RSS), or in ``ranks`` torchrun processes of
+    ``args.batch // ranks`` episodes each (rank 0 reports; its peak RSS is one rank's)."""
+    launch = [sys.executable]
+    if ranks > 1:
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            port = sock.getsockname()[1]
+        launch += ["-m", "torch.distributed.run", f"--nproc_per_node={ranks}", f"--master_port={port}"]
     cmd = [
-        sys.executable,
+        *launch,
         __file__,
         "--one",
         agent,
         "--iterations",
         str(args.iterations),
         "--batch",
-        str(args.batch),
+        str(args.batch // ranks),
         "--threads",
         str(args.threads),
         "--weights",
@@ -124,13 +137,30 @@ def main() -> None:
         "long as in real training (a fresh model's first iterations end early and time too fast)",
     )  # fmt: skip
     parser.add_argument("--data", default="fao-synth", help="the benchmark to train on (fao-reverie: real houses)")
+    parser.add_argument("--ranks", type=int, default=1, help="time N data-parallel ranks against one process")
     parser.add_argument("--one", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--reference", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         torch.manual_seed(0)
-        print(json.dumps(measure(args.one, args.iterations, args.batch, args.threads, args.reference, args.overrides,
-                                 weights=args.weights, data=args.data)))  # fmt: skip
+        result = measure(args.one, args.iterations, args.batch, args.threads, args.reference, args.overrides,
+                         weights=args.weights, data=args.data)  # fmt: skip
+        if int(os.environ.get("RANK", "0")) == 0:
+            print(json.dumps(result))
+        return
+    if args.ranks > 1:
+        if args.batch % args.ranks:
+            parser.error(f"--batch {args.batch} does not split into {args.ranks} ranks")
+        print(
+            f"{'agent':18s} {'1 process':>10s} {f'{args.ranks} ranks':>10s} {'ratio':>6s} (episodes/s, batch {args.batch})"
+        )
+        for agent in args.agents:
+            runs: dict[int, list[dict]] = {1: [], args.ranks: []}
+            for _ in range(args.repeats):
+                for ranks in runs:
+                    runs[ranks].append(run_one(agent, False, args, ranks))
+            one, many = (statistics.median(r["episodes_per_s"] for r in runs[x]) for x in runs)
+            print(f"{agent:18s} {one:10.1f} {many:10.1f} {many / one:5.2f}x", flush=True)
         return
     print(f"{'agent':18s} {'episodes/s':>10s} {'6a83043':>10s} {'ratio':>6s} {'peak RSS':>9s} {'(ref)':>7s}")
     for agent in args.agents:

@@ -11,6 +11,8 @@ import torch
 import torch.multiprocessing as mp
 from test_training_fixtures import write_tiny_benchmark
 
+from soonav.agents.language import available
+
 WORLD = 2
 
 
@@ -54,7 +56,10 @@ def _rank(rank: int, port: int, bench: str, out: str, agent: str) -> None:
     distributed.shutdown(trainer.dist)
 
 
-@pytest.mark.parametrize("agent", ["gbe"])
+@pytest.mark.parametrize(
+    "agent",
+    ["gbe", pytest.param("graph_transformer", marks=pytest.mark.skipif(not available(), reason="needs MiniLM"))],
+)
 def test_two_ranks_end_with_identical_parameters(agent: str, tmp_path: Path) -> None:
     bench = write_tiny_benchmark(tmp_path / "bench")
     out = tmp_path / "run"

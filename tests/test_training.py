@@ -496,6 +496,14 @@ def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path
         assert 0.0 <= rows[0][metric]["mean"] <= 100.0 or rows[0][metric]["episodes"] == 0
     assert rows[0]["reached"]["episodes"] == table["count"]
     assert rows[0]["picked"]["episodes"] == round(rows[0]["reached"]["mean"] * table["count"] / 100)
+    # where the metres go: the episodes at the decision limit and the others make up the TL
+    limit = rows[0]["limit"]
+    share = limit["share"] / 100
+    assert 0.0 <= share <= 1.0
+    parts = [(share, limit["tl_limit"]), (1 - share, limit["tl_own"])]
+    assert abs(sum(w * tl for w, tl in parts if w > 0) - rows[0]["TL"]) < 1e-6
+    (one,) = checkpoints.score(Run.open(out), [f"{best}@env.max_steps=1"], "val_unseen_house", 0)
+    assert one["limit"]["share"] == 100.0 and one["limit"]["tl_limit"] == one["TL"]  # one decision: all at it
 
 
 def test_simulated_stopping_rules_equal_the_agents_own_rollouts(bench_dir: Path, tmp_path: Path) -> None:

@@ -93,6 +93,9 @@ class AgentConfig:
     #: whose latest STOP probability is highest and stop there, pointing as it did from there. None: the agent's
     #: own (the graph transformer's is on, as DUET's; every other agent's off, as in its paper)
     return_to_best_stop: bool | None = None
+    #: greedy rollouts (ours, off: 0): each decision takes the action with the highest log-probability less this
+    #: much per 10 m of walking to it over the explored edges (:mod:`soonav.agents.travel_cost`); training unchanged
+    greedy_travel_cost: float = 0.0
 
 
 @dataclass
@@ -348,6 +351,7 @@ def validate(config: Any) -> None:
                 _at_least(f"agent.{key}", value, 0.0)
         _at_least("agent.entropy", a.entropy, 0.0)
         _at_least("agent.path_cost", a.path_cost, 0.0)
+        _at_least("agent.greedy_travel_cost", a.greedy_travel_cost, 0.0)
         _at_least("agent.value_weight", a.value_weight, 0.0)
         for key in ("intrinsic_weight", "critic_weight", "sil_weight"):
             _at_least(f"agent.{key}", getattr(a, key), 0.0)

@@ -25,6 +25,7 @@ from soonav.agents.encoders import (
 )
 from soonav.agents.losses import IGNORE, a2c_loss, imitation_loss, stop_recognition_loss
 from soonav.agents.text import Vocab, glove_matrix, instruction_text
+from soonav.agents.travel_cost import charged_choice
 from soonav.config import AgentConfig, ConfigError
 from soonav.datasets.episode import Episode
 from soonav.env import STOP, Observation, SoonEnv
@@ -291,6 +292,7 @@ class Agent(nn.Module):
         returns = getattr(self.config, "return_to_best_stop", None)
         returns = self.returns_to_best_stop if returns is None else returns
         best_stop = BestStop(len(episodes)) if mode == "greedy" and returns else None
+        travel_cost = getattr(self.config, "greedy_travel_cost", 0.0)  # AgentConfig's (0 in configs without it)
         lean = (
             self.lean and trace is not None and mode == "teacher" and teacher is not None and hasattr(self, "lean_step")
         )
@@ -314,7 +316,10 @@ class Agent(nn.Module):
                     raise NeedsModel  # an unreachable label falls back to the model's choice
                 choice, direction = np.where(target == IGNORE, 0, target), None
             else:
-                choice = choose(out.logits, mode, target)
+                if mode == "greedy" and travel_cost:
+                    choice = charged_choice(out.logits, action_nodes, env, active, travel_cost)
+                else:
+                    choice = choose(out.logits, mode, target)
                 self.chose(out, choice)
                 points = hasattr(self, "loc") or self.points
                 direction = self.locate(out) if points and trace is None else None  # not a training input

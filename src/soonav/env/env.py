@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 
 from soonav.datasets.episode import Episode
 from soonav.env.kernels import far_moves, fill_candidates
@@ -239,6 +241,15 @@ class SoonEnv:
         """Observed but unvisited node indices, in the order first observed."""
         nodes = self.observed_nodes(b)
         return nodes[self._visit_hop[b, nodes] == UNSEEN]
+
+    def explored_metres(self, b: int) -> np.ndarray:
+        """Walking metres ``[N]`` from agent ``b``'s node to every node of its scan over its explored graph (the
+        edges with a visited end, which graph moves walk); inf where that graph does not reach."""
+        adj, visited = self._graph[b].adjacency, self.visited(b)
+        rows = np.repeat(np.arange(adj.shape[0]), np.diff(adj.indptr))
+        keep = visited[rows] | visited[adj.indices]
+        explored = csr_matrix((adj.data[keep], adj.indices[keep], np.r_[0, np.cumsum(keep)][adj.indptr]), adj.shape)
+        return dijkstra(explored, directed=False, indices=int(self._node[b]))
 
     def graph(self, b: int) -> NavGraph:
         """Agent ``b``'s scan graph."""

@@ -131,9 +131,9 @@ BUDGETS = {
     # thread: 18.7-20.7 against 8.4-10.8; the graph transformer 7.8-8.1 against 3.7-4.8). At equal episodes (48k,
     # cosine, 2 seeds; all 3,550 val_unseen_house episodes, results/batch-size-fao-reverie) the runs' selected
     # models score as the batch-16 runs' did (SR / SPL 17.4 / 9.4 and 15.3 / 7.5 against 15.8 / 8.7 and 16.1 / 7.9);
-    # their last ones are 2.6 SR lower (15.4 and 13.6 against 17.0 and 17.2, inside each other's intervals), so a
-    # learning rate for the larger batch is still to be chosen on val_unseen_house. ``minutes``: the 600 told for
-    # 6,500 x 16, halved by that 2x (not timed end to end).
+    # their last ones are 2.6 SR lower (15.4 and 13.6 against 17.0 and 17.2, inside each other's intervals). The
+    # rate stays the default Adam 1e-3: 2e-3 at 64 (seed 0) ended below it, SPL -1.4 [-2.4, -0.4] (separated), SR
+    # -1.5 [-3.4, +0.5]. ``minutes``: the 600 told for 6,500 x 16, halved by that 2x (not timed end to end).
     "full": Budget(
         "full",
         "default",
