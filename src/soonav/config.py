@@ -93,8 +93,9 @@ class AgentConfig:
     #: whose latest STOP probability is highest and stop there, pointing as it did from there. None: the agent's
     #: own (the graph transformer's is on, as DUET's; every other agent's off, as in its paper)
     return_to_best_stop: bool | None = None
-    #: greedy rollouts (ours, off: 0): each decision takes the action with the highest log-probability less this
-    #: much per 10 m of walking to it over the explored edges (:mod:`soonav.agents.travel_cost`); training unchanged
+    #: greedy rollouts (ours, off: 0): an agent that does not stop takes the move with the highest log-probability
+    #: less this much per 10 m walked to it over its explored edges; STOP stays its own argmax
+    #: (:mod:`soonav.agents.travel_cost`); training unchanged
     greedy_travel_cost: float = 0.0
 
 

@@ -4,8 +4,8 @@ A graph agent's greedy step takes the action with the highest probability whatev
 a frontier across the house costs one decision, as a step to a neighbour does, while SPL charges every metre. With a
 cost ``c`` an agent that does not stop takes the move maximising ``log p(move) - c * metres / 10``, the metres
 walked to the move's node over the agent's explored edges; whether it stops stays its own argmax (STOP walks no
-metres, and charging the moves against it would make the rule a stopping rule). Only what the agent has explored is read; no target.
-Training is unchanged: the rule acts in greedy rollouts (evaluation and prediction).
+metres, and charging the moves against it would make the rule a stopping rule). Only what the agent has explored
+is read, no target. Training is unchanged: the rule acts in greedy rollouts (evaluation and prediction).
 """
 
 from __future__ import annotations
