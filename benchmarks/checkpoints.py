@@ -178,7 +178,7 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         row = {"checkpoint": str(text), "iteration": int(state["step"]), "episodes": len(trajectories)}
         row.update(summarise(values))
         row["TL"] = sum(lengths) / len(lengths)
-        row["limit"] = decision_limit(record, chosen, trajectories, lengths, env.config.max_steps)
+        row["limit"] = decision_limit(record, chosen, lengths, env.config.max_steps)
         for metric, by_object in recognition.items():
             flat = [v for vs in by_object.values() for v in vs]
             mean = sum(flat) / len(flat) if flat else float("nan")
@@ -199,15 +199,12 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
     return out
 
 
-def decision_limit(
-    record: StopRecord, chosen: list[Episode], trajectories: list, lengths: list[float], max_steps: int
-) -> dict[str, float]:
-    """Where the metres go: the share (%) of episodes that ran to ``env.max_steps`` decisions without stopping
-    (DUET's end walks those back at their last decision) and the mean TL of those and of the ones that stopped."""
-    decided = {ep.episode_id: len(record.decisions.get(ep.episode_id, [])) for ep in chosen}
-    at_limit = np.array([decided[ep.episode_id] >= max_steps for ep in chosen])
+def decision_limit(record: StopRecord, chosen: list[Episode], lengths: list[float], max_steps: int) -> dict[str, float]:
+    """Where the metres go: the share (%) of the ``chosen`` episodes (TL ``lengths``, in their order) that ran to
+    ``env.max_steps`` decisions without stopping (DUET's end walks those back at their last decision) and the mean
+    TL of those and of the ones that stopped."""
+    at_limit = np.array([len(record.decisions.get(ep.episode_id, [])) >= max_steps for ep in chosen])
     tl = np.array(lengths)
-    assert len(tl) == len(at_limit) == len(trajectories)
 
     def mean(x: np.ndarray) -> float:
         return float(x.mean()) if x.size else float("nan")
