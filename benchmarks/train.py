@@ -35,10 +35,12 @@ from pathlib import Path
 
 import torch
 
-from soonav.agents import AGENTS, channel_words
+from soonav.agents import AGENTS, channel_words, learns
 from soonav.config import RunConfig, apply_overrides
 
 REFERENCE = Path(__file__).resolve().parent  # holds the ``reference`` package (the agents at 6a83043)
+#: The agents the 6a83043 reference has (the others are timed alone).
+REFERENCED = ("speaker_follower", "rcm", "auxrn", "gbe_no_ge", "gbe")
 
 
 def measure(
@@ -126,7 +128,7 @@ def run_one(agent: str, reference: bool, args: argparse.Namespace, ranks: int = 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--agents", nargs="*", default=[a for a in AGENTS if a != "random"])
+    parser.add_argument("--agents", nargs="*", default=[a for a in AGENTS if learns(a) and a != "speaker"])
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--threads", type=int, default=1)
@@ -164,12 +166,18 @@ def main() -> None:
         return
     print(f"{'agent':18s} {'episodes/s':>10s} {'6a83043':>10s} {'ratio':>6s} {'peak RSS':>9s} {'(ref)':>7s}")
     for agent in args.agents:
-        runs: dict[bool, list[dict]] = {False: [], True: []}
+        kinds = (False, True) if agent in REFERENCED else (False,)
+        runs: dict[bool, list[dict]] = {kind: [] for kind in kinds}
         for _ in range(args.repeats):
-            for reference in (False, True):
+            for reference in kinds:
                 runs[reference].append(run_one(agent, reference, args))
-        fast, ref = (statistics.median(r["episodes_per_s"] for r in runs[x]) for x in (False, True))
-        rss, ref_rss = (max(r["peak_rss_mb"] for r in runs[x]) for x in (False, True))
+        fast = statistics.median(r["episodes_per_s"] for r in runs[False])
+        rss = max(r["peak_rss_mb"] for r in runs[False])
+        if True not in runs:  # no 6a83043 form (an agent added since)
+            print(f"{agent:18s} {fast:10.1f} {'-':>10s} {'-':>6s} {rss:7.0f} MB {'-':>7s}", flush=True)
+            continue
+        ref = statistics.median(r["episodes_per_s"] for r in runs[True])
+        ref_rss = max(r["peak_rss_mb"] for r in runs[True])
         print(f"{agent:18s} {fast:10.1f} {ref:10.1f} {fast / ref:5.2f}x {rss:7.0f} MB {ref_rss:5.0f} MB", flush=True)
 
 

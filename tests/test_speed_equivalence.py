@@ -233,3 +233,103 @@ def test_compact_paths_equal_the_full_ones(setup) -> None:
         some = np.array([0, 2, 3])
         views_some, cands_some = agent.encode(obs, some)
     assert torch.allclose(views_some, views[some], atol=TOL) and torch.allclose(cands_some, cands_all[some], atol=TOL)
+
+
+def random_tree(batch: int, n: int, rng: np.random.Generator) -> torch.Tensor:
+    """0/1 adjacency ``[B, n, n]`` of random trees plus a few extra edges: sparse graphs, where a read-out
+    of a few nodes depends on part of the graph only."""
+    adj = np.zeros((batch, n, n), dtype=np.float32)
+    for b in range(batch):
+        for j in range(1, n):
+            i = rng.integers(0, j)
+            adj[b, i, j] = adj[b, j, i] = 1.0
+        for _ in range(2):
+            i, j = rng.integers(0, n, 2)
+            if i != j:
+                adj[b, i, j] = adj[b, j, i] = 1.0
+    return torch.from_numpy(adj)
+
+
+@pytest.mark.parametrize("layers", [0, 1, 2, 3])
+def test_local_gcn_read_out_on_sparse_graphs_equals_the_dense_form(layers: int) -> None:
+    """On trees (a read-out that depends on a few hops only) the hop-restricted layers equal the dense GCN,
+    given the features as a tensor or as :class:`NodeFeatures` rows, with or without the rows restriction."""
+    from soonav.agents.graph_planner import NodeFeatures
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    gcn, n = GCN(8, layers), 12
+    mask = torch.arange(n)[None, :] < torch.tensor([[12], [9], [1], [5]])
+    adj = normalised_adjacency(random_tree(4, n, rng), mask)
+    x = torch.randn(4, n, 8) * mask[..., None]
+    local = torch.zeros(4, n, dtype=torch.bool)
+    local[:, 0] = True
+    local |= (adj[:, 0] > 0) & mask  # the current node (slot 0) and its neighbours
+    dense = graph_output(gcn(x, adj), local)
+    assert torch.allclose(gcn.local_mean(x, adj, local), dense, atol=TOL)
+    assert torch.allclose(gcn.local_mean(x, adj, local, mask), dense, atol=TOL)
+    table = torch.cat([torch.zeros(1, 8), x.reshape(-1, 8)])
+    nodes = NodeFeatures(table, 1 + torch.arange(4 * n).view(4, n))
+    assert torch.allclose(gcn.local_mean(nodes, adj, local, mask), dense, atol=TOL)
+    used = torch.tensor([True, False, True, True])[:, None]  # graph 1's output is not used: anything goes
+    out = gcn.local_mean(x, adj, local, mask & used)
+    assert torch.allclose(out[used[:, 0]], dense[used[:, 0]], atol=TOL) and torch.isfinite(out).all()
+
+
+def test_replayed_node_features_equal_the_memorys_at_every_step() -> None:
+    """The replay's table of running means and visits gives every step what :meth:`GraphMemory.features`
+    gave then: nodes seen several times (running means), visited later (their own encoding from then on),
+    episodes that end early; and the gradients reach the same encodings."""
+    from soonav.agents.graph_planner import GraphMemory, replayed_features, replayed_nodes, snapshot
+
+    rng = np.random.default_rng(1)
+    b, h, t_n, nodes = 3, 4, 7, 9
+    own = torch.randn(t_n, b, h, requires_grad=True)
+    cands = torch.randn(t_n, b, 3, h, requires_grad=True)
+    mem, steps, per_step = GraphMemory(b, h), [], []
+    here, going = np.zeros(b, dtype=np.int64), np.ones(b, dtype=bool)
+    for t in range(t_n):
+        going &= np.array([True, t < 4, t < 6])
+        cand = np.full((b, 3), -1, dtype=np.int64)
+        for e in range(b):
+            k = rng.integers(1, 4)
+            cand[e, :k] = rng.choice([v for v in range(nodes) if v != here[e]], k, replace=False)
+        mem.update(going, here, cand, own[t], cands[t])
+        per_step.append(mem.features()[0])
+        steps.append(snapshot(mem))
+        for e in np.flatnonzero(going):  # move to an observed node not yet visited (a frontier node), or end
+            frontier = mem.slot_nodes()[e][mem.frontier()[e]]
+            going[e] = len(frontier) > 0
+            if going[e]:
+                here[e] = frontier[rng.integers(len(frontier))]
+    dense = replayed_features(steps, own, cands)
+    for t, feats in enumerate(per_step):
+        assert torch.allclose(dense[t, :, : feats.shape[1]], feats, atol=TOL)
+    picked = torch.tensor([0, 4, 8, 13, 20])  # (step, episode) rows of the flat grid
+    rows = replayed_nodes(steps, own, cands)[picked]
+    assert torch.allclose(rows.full(), dense.view(t_n * b, *dense.shape[2:])[picked], atol=TOL)
+    grads = torch.autograd.grad(dense.sum(), (own, cands))
+    expected = torch.autograd.grad(sum(f.sum() for f in per_step), (own, cands))
+    for got, want in zip(grads, expected):
+        assert torch.allclose(got, want, atol=TOL)
+
+
+@pytest.mark.parametrize("dense_views", [False, True])
+def test_fused_encoder_equals_the_dense_layers(dense_views: bool, monkeypatch) -> None:
+    """The views' bag (or dense product) and the candidates' bags over their views' nonzeros equal the
+    dense layers, padded candidates and views without any nonzero included."""
+    from soonav.agents import encoders
+
+    monkeypatch.setattr(encoders, "DENSE_ABOVE", 0.0 if dense_views else 1.0)
+    torch.manual_seed(0)
+    rows, d, h, angle = 10, 6, 5, 8
+    views, cands = torch.nn.Linear(d, h), torch.nn.Linear(d + angle, h)
+    x = torch.randn(rows, d) * (torch.rand(rows, d) < 0.3)
+    x[3] = 0.0
+    cand_rows = np.array([0, 3, -1, 9, 9, 2, -1])
+    angle4 = np.random.default_rng(0).standard_normal((len(cand_rows), 4)).astype(np.float32)
+    view, cand = encoders.fused_encode(views, cands, encoders.sparse_rows(x.numpy()), rows, cand_rows, angle4)
+    assert torch.allclose(view, torch.tanh(views(x)), atol=TOL)
+    picked = torch.cat([x, torch.zeros(1, d)])[torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows))]
+    tiled = torch.from_numpy(angle4).repeat(1, angle // 4)
+    assert torch.allclose(cand, torch.tanh(cands(torch.cat([picked, tiled], 1))), atol=TOL)

@@ -225,17 +225,26 @@ def fused_encode(
     h = views.out_features
     wv, wc = views.weight, cands.weight
     d = wv.shape[1] - (grounding.dim if grounding is not None else 0)
-    offsets = torch.from_numpy(np.searchsorted(row, np.arange(rows))).to(device)
+    starts = np.searchsorted(row, np.arange(rows))
+    offsets = torch.from_numpy(starts).to(device)
     index = torch.from_numpy(col).to(device)
     weights = torch.from_numpy(val).to(device)
-    dense = torch.zeros(rows + 1, d, device=device)  # a trailing zero row for padded candidates
-    dense[torch.from_numpy(row).to(device), index] = weights
     rows_t = torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows)).to(device)
     if len(val) > DENSE_ABOVE * rows * d:
-        view_pre = dense[:rows] @ wv[:, :d].t()
+        dense = torch.zeros(rows, d, device=device)
+        dense[torch.from_numpy(row).to(device), index] = weights
+        view_pre = dense @ wv[:, :d].t()
     else:  # contiguous weight: the fast bag kernel
         view_pre = F.embedding_bag(index, wv[:, :d].t().contiguous(), offsets, mode="sum", per_sample_weights=weights)
-    cand_pre = dense[rows_t] @ wc[:, :d].t()
+    # each candidate's bag: its view row's nonzeros (none for padding: a zero row)
+    lens = np.where(cand_rows >= 0, np.bincount(row, minlength=rows)[np.maximum(cand_rows, 0)], 0)
+    cand_offsets = np.cumsum(lens) - lens
+    pick = np.repeat(starts[np.maximum(cand_rows, 0)] - cand_offsets, lens) + np.arange(lens.sum())
+    pick = torch.from_numpy(pick).to(device)
+    cand_pre = F.embedding_bag(
+        index[pick], wc[:, :d].t().contiguous(), torch.from_numpy(cand_offsets).to(device), mode="sum",
+        per_sample_weights=weights[pick],
+    )  # fmt: skip
     if grounding is not None and relevance is not None and batch_of_row is not None:
         b = torch.from_numpy(batch_of_row[row]).to(device)
         per = weights * relevance[b, index]

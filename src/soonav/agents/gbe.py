@@ -32,7 +32,7 @@ from torch import nn
 
 from soonav.agents.base import LearnedAgent, StepOutput, Trace, scatter_rows, stack_padded, trace_active
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
-from soonav.agents.graph_planner import GCN, GraphMemory, normalised_adjacency, replayed_features, snapshot
+from soonav.agents.graph_planner import GCN, GraphMemory, NodeFeatures, normalised_adjacency, replayed_nodes, snapshot
 from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
 
@@ -101,7 +101,7 @@ class GBE(LearnedAgent):
         return StepOutput(logits, nodes, scatter_rows(state, at, b), scatter_rows(views, at, b), value)
 
     def score(
-        self, state: torch.Tensor, features: torch.Tensor, travel: torch.Tensor, frontier: torch.Tensor,
+        self, state: torch.Tensor, features: torch.Tensor | NodeFeatures, travel: torch.Tensor, frontier: torch.Tensor,
         current: torch.Tensor,
     ) -> torch.Tensor:  # fmt: skip
         """Logits ``[B, 1 + N]``: STOP, then every slot (frontier slots only are allowed; the others are not
@@ -171,7 +171,7 @@ class GBE(LearnedAgent):
         own_r = torch.tanh(self.node_proj(pooled))
         own = scatter_rows(own_r, picked, t_n * b).view(t_n, b, h)
         cands = scatter_rows(cands_r, picked, t_n * b).view(t_n, b, *cands_r.shape[1:])
-        feats = replayed_features(steps, own, cands, picked)  # [R, N, H]
+        feats = replayed_nodes(steps, own, cands)[picked]  # [R, N] of H: read where the GCN and scorer do
         n = feats.shape[1]
         slots = stack_padded([s["slots"] for s in steps], -1)
         adjacency = torch.from_numpy(stack_padded([s["adjacency"] for s in steps])).to(dev).view(t_n * b, n, n)

@@ -3,7 +3,8 @@
 Slots are per-episode, assigned in order of first observation. A visited node's feature is
 its own panorama encoding; an observed-but-unvisited node's is the mean of every candidate
 feature seen for it. The GCN is a dense, padded batched matmul over the row-normalised
-``A + I``.
+``A + I``, computed at the nodes its read-out depends on (:meth:`GCN.local_mean`); a replay's
+node features are rows of one table of running means and visit encodings (:class:`NodeFeatures`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,47 @@ def normalised_adjacency(adjacency: torch.Tensor, mask: torch.Tensor) -> torch.T
     return a / a.sum(-1, keepdim=True).clamp(min=1.0)
 
 
+def take_rows(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """``x[b, index[b, w]]`` ``[B, W, ...]`` of ``x [B, N, ...]`` and ``index [B, W]`` (one ``index_select``: on a
+    CPU several times faster than ``gather`` with an expanded index, forwards and backwards)."""
+    b, n = x.shape[:2]
+    flat = (index + torch.arange(b, device=index.device)[:, None] * n).reshape(-1)
+    return x.reshape(b * n, *x.shape[2:]).index_select(0, flat).view(*index.shape, *x.shape[2:])
+
+
+class NodeFeatures:
+    """Node features ``V [B, N, H]`` as rows of a table ``[M, H]`` picked by an index ``[B, N]``: a replay's
+    every (step, slot) reads a running mean or a visit encoding, and what reads the features (the GCN at the
+    nodes its read-out depends on, the scorer at the frontier) gathers those rows without the dense tensor."""
+
+    def __init__(self, table: torch.Tensor, index: torch.Tensor):
+        self.table, self.index = table, index
+
+    @classmethod
+    def dense(cls, features: torch.Tensor) -> NodeFeatures:
+        """The features ``[B, N, H]`` of a dense tensor."""
+        b, n, h = features.shape
+        return cls(features.reshape(b * n, h), torch.arange(b * n, device=features.device).view(b, n))
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (*self.index.shape, self.table.shape[1])  # type: ignore[return-value]
+
+    def __getitem__(self, key: torch.Tensor | tuple[torch.Tensor, torch.Tensor]) -> torch.Tensor | NodeFeatures:
+        """``V[rows, cols]`` (a pair of index tensors): those nodes' features ``[E, H]``; ``V[rows]``: those graphs."""
+        if isinstance(key, tuple):
+            return self.table.index_select(0, self.index[key])
+        return NodeFeatures(self.table, self.index[key])
+
+    def at(self, slots: torch.Tensor) -> torch.Tensor:
+        """The features ``[B, W, H]`` of the slots ``[B, W]`` of each graph."""
+        return self.table.index_select(0, self.index.gather(1, slots).reshape(-1)).view(*slots.shape, -1)
+
+    def full(self) -> torch.Tensor:
+        """The dense ``V [B, N, H]``."""
+        return self.at(torch.arange(self.index.shape[1], device=self.index.device).expand_as(self.index))
+
+
 class GCN(nn.Module):
     """``x <- relu(A_hat x W)`` for ``layers`` layers (Kipf & Welling) with a residual connection."""
 
@@ -39,29 +81,41 @@ class GCN(nn.Module):
         return x
 
     def local_mean(
-        self, features: torch.Tensor, adjacency: torch.Tensor, local: torch.Tensor, rows: torch.Tensor | None = None
+        self,
+        features: torch.Tensor | NodeFeatures,
+        adjacency: torch.Tensor,
+        local: torch.Tensor,
+        rows: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """``graph_output(forward(V, A), local)`` ``[B, H]`` with the last layer computed at the ``local``
-        rows only: ``A (x W + b) = (A x) W + b`` as the valid rows of ``A`` sum to 1.
+        """``graph_output(forward(V, A), local)`` ``[B, H]``, each layer computed at the nodes the read-out
+        depends on only: the last at the ``local`` rows, each earlier one at those and the nodes they read
+        (one hop out), the features read at one hop further; as ``A (x W + b) = (A x) W + b`` where the rows
+        of ``A`` sum to 1. ``features``: ``V [B, N, H]`` or :class:`NodeFeatures` (read at those nodes only).
 
-        ``rows [B, N]`` (optional): the nodes whose layer outputs are computed, the valid slots (``A``'s other
+        ``rows [B, N]`` (optional): the nodes whose layer outputs may be computed, the valid slots (``A``'s other
         columns are zero: the same output) of the graphs whose output is used (another graph's may be anything)."""
-        x = features
-        picked = None if rows is None else rows.reshape(-1).nonzero().squeeze(1)
-        for layer in self.layers[:-1]:
-            if picked is None:
-                y = layer(x)
-            else:
-                flat = x.reshape(-1, x.shape[2])
-                y = flat.new_zeros(flat.shape).index_copy(0, picked, layer(flat[picked])).view(x.shape)
-            x = x + torch.relu(torch.bmm(adjacency, y))
-        width = max(int(local.sum(1).max()), 1)
-        order = torch.sort(local.to(torch.int8), dim=1, descending=True, stable=True).indices[:, :width]
-        weight = local.gather(1, order).to(x.dtype)  # [B, L]: 1 on the local rows, 0 on padding
-        rows = x.gather(1, order[..., None].expand(-1, -1, x.shape[2]))
-        mixed = torch.bmm(adjacency.gather(1, order[..., None].expand(-1, -1, adjacency.shape[2])), x)
-        out = rows + torch.relu(self.layers[-1](mixed))
-        return (out * weight[..., None]).sum(1) / weight.sum(1, keepdim=True).clamp(min=1.0)
+        nodes = features if isinstance(features, NodeFeatures) else NodeFeatures.dense(features)
+        linked = (adjacency > 0).to(adjacency.dtype)
+        need = [local if rows is None else local & rows]  # from the read-out back to the features
+        for _ in self.layers:
+            reads = torch.bmm(need[0].to(linked.dtype).unsqueeze(1), linked).squeeze(1) > 0
+            need.insert(0, need[0] | (reads if rows is None else reads & rows))
+        orders = [  # each set's nodes first, in slot order, then the rest (the largest set's width kept)
+            (torch.sort(at.to(torch.int8), dim=1, descending=True, stable=True).indices, max(int(at.sum(1).max()), 1))
+            for at in need
+        ]
+        (full, width), n = orders[0], adjacency.shape[2]
+        prev = full[:, :width]
+        x = nodes.at(prev)  # [B, W, H]: the features where the first layer reads them
+        for layer, (full_next, w_next) in zip(self.layers, orders[1:]):
+            nxt = full_next[:, :w_next]
+            position = torch.empty_like(full).scatter_(1, full, torch.arange(n, device=full.device).expand_as(full))
+            at = position.gather(1, nxt).clamp(max=prev.shape[1] - 1)  # [B, W']: each row's place in x
+            a = take_rows(adjacency, nxt).gather(2, prev[:, None, :].expand(-1, nxt.shape[1], -1))  # [B, W', W]
+            out = take_rows(x, at) + torch.relu(layer(torch.bmm(a, x)))  # a: the rows' links into x
+            x, prev, full = out, nxt, full_next  # a padding row may hold anything: no needed row reads it
+        weight = need[-1].gather(1, prev).to(x.dtype)  # 1 on the local rows, 0 on padding
+        return (x * weight[..., None]).sum(1) / weight.sum(1, keepdim=True).clamp(min=1.0)
 
 
 class GraphMemory:
@@ -219,16 +273,26 @@ def snapshot(memory: GraphMemory) -> dict:
     }  # fmt: skip
 
 
-def replayed_features(
-    steps: Sequence[dict], own: torch.Tensor, cands: torch.Tensor, rows: torch.Tensor | None = None
-) -> torch.Tensor:
-    """Every step's node features ``V [T, B, N, H]`` from the steps' :func:`snapshot` records and encodings
-    (``own [T, B, H]``: the visited node's, ``cands [T, B, K, H]``): what :meth:`GraphMemory.features` gave
-    at each step, a visited node's own encoding (from its visit on), an observed node's running mean.
-    ``rows`` (optional, into the flat ``T B`` grid): those (step, episode) pairs only, ``[R, N, H]``."""
+def replayed_features(steps: Sequence[dict], own: torch.Tensor, cands: torch.Tensor) -> torch.Tensor:
+    """Every step's node features ``V [T, B, N, H]`` (the dense :func:`replayed_nodes`)."""
+    nodes = replayed_nodes(steps, own, cands)
+    t_n, b, h = own.shape
+    return nodes.full().view(t_n, b, -1, h)
+
+
+def replayed_nodes(steps: Sequence[dict], own: torch.Tensor, cands: torch.Tensor) -> NodeFeatures:
+    """Every step's node features, :class:`NodeFeatures` over the flat ``T B`` grid ``[T B, N]``, from the
+    steps' :func:`snapshot` records and encodings (``own [T, B, H]``: the visited node's, ``cands [T, B, K,
+    H]``): what :meth:`GraphMemory.features` gave at each step, a visited node's own encoding (from its visit
+    on), an observed node's running mean.
+
+    One gather from a table of every running mean and visit encoding: an observation's mean is the previous
+    observation's sum of its node plus its own candidate encoding over its rank (a node is seen at most once a
+    step, so ranks are built in at most T vectorised steps), and a (step, node) pair reads its node's visit or
+    its latest observation up to that step."""
     t_n, b, h = own.shape
     dev = own.device
-    visited = torch.from_numpy(stack_padded([s["visited"] for s in steps])).to(dev)  # [T, B, N]
+    visited = stack_padded([s["visited"] for s in steps])  # [T, B, N]
     n = visited.shape[2]
     vt, vb, vs, ot, ob, os_, ok = ([] for _ in range(7))
     for t, s in enumerate(steps):
@@ -236,12 +300,40 @@ def replayed_features(
             acting, s0, b_, slot, k = s["last"]
             vt.append(np.full(len(acting), t)), vb.append(acting), vs.append(s0)
             ot.append(np.full(len(b_), t)), ob.append(b_), os_.append(slot), ok.append(k)
-    vt, vb, vs, ot, ob, os_, ok = (torch.from_numpy(np.concatenate(x)).to(dev) for x in (vt, vb, vs, ot, ob, os_, ok))
-    vis = own.new_zeros(b, n, h).index_put((vb, vs), own[vt, vb])  # a node is visited once (moves go to frontier nodes)
-    seen = own.new_zeros(t_n, b, n, h).index_put((ot, ob, os_), cands[ot, ob, ok], accumulate=True)
-    seen = (own.new_ones(t_n, t_n).tril() @ seen.view(t_n, -1)).view(t_n, b, n, h)  # running sums, not cumsum
-    count = torch.from_numpy(stack_padded([s["count"] for s in steps])).to(dev).clamp(min=1.0).unsqueeze(3)
-    if rows is None:
-        return torch.where(visited.unsqueeze(3), vis.unsqueeze(0), seen / count)
-    visited, count, seen = (x.reshape(t_n * b, *x.shape[2:])[rows] for x in (visited, count, seen))
-    return torch.where(visited.unsqueeze(2), vis[rows % b], seen / count)
+    vt, vb, vs, ot, ob, os_, ok = (
+        np.concatenate(x) if x else np.zeros(0, np.int64) for x in (vt, vb, vs, ot, ob, os_, ok)
+    )
+    # observations grouped by node (b, slot), in step order within a node: rank 1, 2, ... of each node's sightings
+    node = ob * n + os_
+    order = np.argsort(node, kind="stable")  # events are in step order, and the sort keeps it
+    node_sorted = node[order]
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = node_sorted[1:] != node_sorted[:-1]
+    start = np.maximum.accumulate(np.where(first, np.arange(len(order)), 0))  # where each event's node begins
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order)) - start  # 0-based rank of each event among its node's sightings
+    src = cands[torch.from_numpy(ot).to(dev), torch.from_numpy(ob).to(dev), torch.from_numpy(ok).to(dev)]  # [E, H]
+    # table rows: 0 is zero (never seen), then the events' running means rank by rank, then the visits
+    by_rank = np.argsort(rank, kind="stable")
+    table_row = np.empty(len(rank), dtype=np.int64)
+    table_row[by_rank] = 1 + np.arange(len(rank))
+    prev_row = np.empty(len(order), dtype=np.int64)  # each event's predecessor in its node (rank - 1)
+    prev_row[order[1:]] = order[:-1]
+    parts, sums, summed = [own.new_zeros(1, h)], own.new_zeros(0, h), np.zeros(0, dtype=np.int64)
+    for r in range(int(rank.max(initial=-1)) + 1):
+        at = np.flatnonzero(rank == r)
+        x = src.index_select(0, torch.from_numpy(at).to(dev))
+        if r:  # plus the sum at each event's predecessor (``summed``: the rank r - 1 events, in order)
+            x = sums.index_select(0, torch.from_numpy(np.searchsorted(summed, prev_row[at])).to(dev)) + x
+        sums, summed = x, at
+        parts.append(x / float(r + 1))
+    vis_row = np.zeros((b, n), dtype=np.int64)
+    vis_row[vb, vs] = 1 + len(rank) + np.arange(len(vb))  # a node is visited once (moves go to frontier nodes)
+    parts.append(own[torch.from_numpy(vt).to(dev), torch.from_numpy(vb).to(dev)])
+    table = torch.cat(parts)
+    # per (step, episode, slot): its latest observation's row so far (later ranks have larger rows), or its visit
+    latest = np.zeros((t_n, b * n), dtype=np.int64)
+    latest[ot, node] = table_row
+    latest = np.maximum.accumulate(latest, axis=0).reshape(t_n, b, n)
+    index = np.where(visited, vis_row[None], latest).reshape(t_n * b, n)
+    return NodeFeatures(table, torch.from_numpy(index).to(dev))
