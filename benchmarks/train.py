@@ -13,6 +13,7 @@ alternating runs on the same machine, and the ratio is of their medians.
     .venv/bin/python benchmarks/train.py [--agents gbe rcm ...] [--iterations 10] [--batch 16] [--threads 1] [--repeats 2]
         [--weights RUN/checkpoints/best.pt]   # a trained model: the long episodes of real training
         [--data fao-reverie]                  # real houses (longer episodes, bigger graphs; needs SOONAV_DATA)
+        [--warmup 15]                         # untimed iterations first (real houses: they load the scans)
         [--ranks 2]                           # data parallel instead: N torchrun ranks of batch/N episodes each
                                               # against one process of the whole batch (same code, same episodes
                                               # per update; the 6a83043 reference is not run)
@@ -118,6 +119,8 @@ def run_one(agent: str, reference: bool, args: argparse.Namespace, ranks: int = 
         args.weights,
         "--data",
         args.data,
+        "--warmup",
+        str(args.warmup),
         "--set",
         *args.overrides,
     ]
@@ -139,6 +142,10 @@ def main() -> None:
         "long as in real training (a fresh model's first iterations end early and time too fast)",
     )  # fmt: skip
     parser.add_argument("--data", default="fao-synth", help="the benchmark to train on (fao-reverie: real houses)")
+    parser.add_argument(
+        "--warmup", type=int, default=2, help="iterations before the timing (real houses: the first ones also load "
+        "the scans' features, e.g. 15 at batch 64 times the steady state)",
+    )  # fmt: skip
     parser.add_argument("--ranks", type=int, default=1, help="time N data-parallel ranks against one process")
     parser.add_argument("--one", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--reference", action="store_true", help=argparse.SUPPRESS)
@@ -146,7 +153,7 @@ def main() -> None:
     if args.one:
         torch.manual_seed(0)
         result = measure(args.one, args.iterations, args.batch, args.threads, args.reference, args.overrides,
-                         weights=args.weights, data=args.data)  # fmt: skip
+                         warmup=args.warmup, weights=args.weights, data=args.data)  # fmt: skip
         if int(os.environ.get("RANK", "0")) == 0:
             print(json.dumps(result))
         return

@@ -156,6 +156,39 @@ def test_explored_paths_are_shortest_over_explored_edges() -> None:
     assert hops[0, slot[0], slot[3]] == 1 and hops[0, slot[1], slot[3]] == 2
 
 
+def test_explored_paths_of_a_batch_equal_dijkstra_over_the_explored_edges() -> None:
+    """Several episodes and several new edges a step (added the j-th of every episode at once): metres and hops
+    equal scipy's shortest paths over each episode's explored edges at every step."""
+    from scipy.sparse.csgraph import shortest_path
+
+    rng = np.random.default_rng(0)
+    b, nodes = 4, 12
+    pos = rng.uniform(0, 10, (b, nodes, 3))
+    mem, paths = GraphMemory(b, 4), ExploredPaths(b)
+    here = np.zeros(b, dtype=np.int64)
+    for _ in range(6):
+        cand = np.full((b, 4), -1, dtype=np.int64)
+        for e in range(b):
+            k = rng.integers(1, 5)
+            cand[e, :k] = rng.choice([v for v in range(nodes) if v != here[e]], k, replace=False)
+        rows = np.arange(b)[:, None]
+        cand_pos = np.where(cand[..., None] >= 0, pos[rows, np.maximum(cand, 0)], 0.0)
+        mem.update(np.ones(b, dtype=bool), here, cand, None, None, pos[np.arange(b), here], cand_pos)
+        paths.add(mem)
+        n = mem.size
+        metres, hops = paths.read(n)
+        for e in range(b):
+            slots = mem.slot_nodes()[e]
+            real = slots >= 0
+            adj = mem.adj[e, :n, :n] > 0
+            length = np.linalg.norm(mem.position[e, :n, None] - mem.position[e, None, :n], axis=2)
+            want_m = shortest_path(np.where(adj, np.maximum(length, 1e-3), 0.0), directed=False)
+            want_h = shortest_path(adj.astype(float), directed=False, unweighted=True)
+            assert np.allclose(metres[e][np.ix_(real, real)], want_m[np.ix_(real, real)])
+            assert np.array_equal(hops[e][np.ix_(real, real)], want_h[np.ix_(real, real)])
+        here = np.array([rng.choice(cand[e][cand[e] >= 0]) for e in range(b)])
+
+
 def _first_logits(agent: GraphTransformer, env: SoonEnv, *batches: list) -> list[torch.Tensor]:
     """The agent's first decision's logits on each batch of episodes (no gradients)."""
     out = []

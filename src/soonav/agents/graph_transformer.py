@@ -71,7 +71,8 @@ class ExploredPaths:
             setattr(self, name, grown)
 
     def add(self, memory: GraphMemory) -> None:
-        """Add the edges of the memory's last update (current node to each candidate)."""
+        """Add the edges of the memory's last update (current node to each candidate): the j-th new edge of
+        every episode at once, so each episode's edges go in in their order (its result as one by one)."""
         self._grow(memory.nodes.shape[1])
         if not memory.last:
             return
@@ -79,13 +80,20 @@ class ExploredPaths:
         us = memory.current[ob]
         length = np.maximum(np.linalg.norm(memory.position[ob, us] - memory.position[ob, os_], axis=1), 1e-3)
         n = memory.size
-        for b, u, v, w in zip(ob.tolist(), us.tolist(), os_.tolist(), length.tolist()):
-            for name, cost in (("metres", w), ("hops", 1.0)):
-                d = getattr(self, name)[b, :n, :n]
-                if d[u, v] <= cost:
-                    continue
-                via = np.minimum(d[:, u, None] + cost + d[None, v, :], d[:, v, None] + cost + d[None, u, :])
-                np.minimum(d, via, out=d)
+        start = np.searchsorted(ob, ob)  # ob is grouped by episode (row-major): each edge's rank within its own
+        rank = np.arange(len(ob)) - start
+        for j in range(int(rank.max(initial=-1)) + 1):
+            at = rank == j
+            for name, cost in (("metres", length[at]), ("hops", np.ones(int(at.sum())))):
+                full = getattr(self, name)
+                b, u, v = ob[at], us[at], os_[at]
+                shorter = full[b, u, v] > cost  # the others change nothing (as one by one)
+                b, u, v, c = b[shorter], u[shorter], v[shorter], cost[shorter][:, None, None]
+                d = full[b, :n, :n]  # [E, n, n]: one graph per edge (distinct episodes)
+                e = np.arange(len(b))
+                via_uv = d[e, :, u][:, :, None] + c + d[e, v, :][:, None, :]
+                via_vu = d[e, :, v][:, :, None] + c + d[e, u, :][:, None, :]
+                full[b, :n, :n] = np.minimum(d, np.minimum(via_uv, via_vu))
 
     def read(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Metres and hops ``[B, n, n]`` between the first ``n`` slots (inf: not connected yet)."""
