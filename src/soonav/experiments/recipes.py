@@ -101,10 +101,10 @@ class Budget:
 
 BUDGETS = {
     "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
-    # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 16.5 min on 2 idle cores
-    # at c59ec73 with a 300-iteration speaker: GBE trains at about 13 episodes/s (benchmarks/train.py --weights
-    # measures that regime) and the unseen splits are 152 objects now. The 900-iteration speaker takes 5.8-5.9 min
-    # against 2.4 (measured per run at 17e8237; the demo not re-timed end to end). Issue 15's target is 10 minutes.
+    # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 10.3 min on 2 idle cores at
+    # 0761af9 (16.5 at c59ec73 with a 300-iteration speaker, before issue 15's GCN and replay changes): the
+    # 900-iteration speaker 3m03s, GBE 3m12s, GBE w/o GE 3m11s, RCM 3m26s, AuxRN 2m45s, Speaker-Follower 2m27s, two
+    # at a time. Issue 15's target is 10 minutes at 3x these episodes.
     "short": Budget(
         "short",
         "default",
@@ -112,7 +112,7 @@ BUDGETS = {
         batch_size=16,
         eval_every=150,
         eval_max_episodes=120,
-        minutes=19,
+        minutes=11,
         speaker_iterations=900,
     ),
     # long: 3,000 x 16 = 48k episodes, 12 epochs of fao-synth's 4,000 training episodes, at the constant rate: the
