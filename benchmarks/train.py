@@ -36,12 +36,23 @@ from pathlib import Path
 
 import torch
 
-from soonav.agents import AGENTS, channel_words, learns
+from soonav.agents import AGENTS, channel_words, language, learns
 from soonav.config import RunConfig, apply_overrides
 
 REFERENCE = Path(__file__).resolve().parent  # holds the ``reference`` package (the agents at 6a83043)
-#: The agents the 6a83043 reference has (the others are timed alone).
-REFERENCED = ("speaker_follower", "rcm", "auxrn", "gbe_no_ge", "gbe")
+
+
+def referenced() -> set[str]:
+    """The agents the frozen 6a83043 package has (the others are timed alone)."""
+    sys.path.insert(0, str(REFERENCE))
+    import reference as ref  # noqa: PLC0415
+
+    return set(ref.AGENTS)
+
+
+def default_agents() -> list[str]:
+    """Every agent that trains, the speaker aside; the graph transformer when its MiniLM is installed."""
+    return [a for a in AGENTS if learns(a) and a != "speaker" and (a != "graph_transformer" or language.available())]
 
 
 def measure(
@@ -131,7 +142,7 @@ def run_one(agent: str, reference: bool, args: argparse.Namespace, ranks: int = 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--agents", nargs="*", default=[a for a in AGENTS if learns(a) and a != "speaker"])
+    parser.add_argument("--agents", nargs="*", default=default_agents())
     parser.add_argument("--iterations", type=int, default=10)
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--threads", type=int, default=1)
@@ -172,8 +183,9 @@ def main() -> None:
             print(f"{agent:18s} {one:10.1f} {many:10.1f} {many / one:5.2f}x", flush=True)
         return
     print(f"{'agent':18s} {'episodes/s':>10s} {'6a83043':>10s} {'ratio':>6s} {'peak RSS':>9s} {'(ref)':>7s}")
+    has_reference = referenced()
     for agent in args.agents:
-        kinds = (False, True) if agent in REFERENCED else (False,)
+        kinds = (False, True) if agent in has_reference else (False,)
         runs: dict[bool, list[dict]] = {kind: [] for kind in kinds}
         for _ in range(args.repeats):
             for reference in kinds:
