@@ -42,12 +42,12 @@ from soonav.config import RunConfig, apply_overrides
 REFERENCE = Path(__file__).resolve().parent  # holds the ``reference`` package (the agents at 6a83043)
 
 
-def referenced() -> set[str]:
-    """The agents the frozen 6a83043 package has (the others are timed alone)."""
+def reference_agents() -> dict:
+    """The frozen 6a83043 package's agents by name (the others are timed alone)."""
     sys.path.insert(0, str(REFERENCE))
     import reference as ref  # noqa: PLC0415
 
-    return set(ref.AGENTS)
+    return ref.AGENTS
 
 
 def default_agents() -> list[str]:
@@ -79,11 +79,8 @@ def measure(
     if weights:  # a trained model walks the long episodes real training does; a fresh one stops early
         trainer.agent.load_state_dict(load_checkpoint(weights)["model"])
     if reference:
-        sys.path.insert(0, str(REFERENCE))
-        import reference as ref  # noqa: PLC0415
-
         state = trainer.agent.state_dict()
-        trainer.agent = ref.AGENTS[agent](
+        trainer.agent = reference_agents()[agent](
             cfg.agent,
             trainer.vocab,
             trainer.features.dim,
@@ -183,7 +180,7 @@ def main() -> None:
             print(f"{agent:18s} {one:10.1f} {many:10.1f} {many / one:5.2f}x", flush=True)
         return
     print(f"{'agent':18s} {'episodes/s':>10s} {'6a83043':>10s} {'ratio':>6s} {'peak RSS':>9s} {'(ref)':>7s}")
-    has_reference = referenced()
+    has_reference = reference_agents()
     for agent in args.agents:
         kinds = (False, True) if agent in has_reference else (False,)
         runs: dict[bool, list[dict]] = {kind: [] for kind in kinds}

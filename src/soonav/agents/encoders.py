@@ -229,7 +229,6 @@ def fused_encode(
     offsets = torch.from_numpy(starts).to(device)
     index = torch.from_numpy(col).to(device)
     weights = torch.from_numpy(val).to(device)
-    rows_t = torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows)).to(device)
     if len(val) > DENSE_ABOVE * rows * d:
         dense = torch.zeros(rows, d, device=device)
         dense[torch.from_numpy(row).to(device), index] = weights
@@ -251,6 +250,7 @@ def fused_encode(
         amount = F.embedding_bag(index, grounding.blocks, offsets, mode="sum", per_sample_weights=per)
         grounded = torch.log1p(grounding.GAIN * amount)  # [rows, G]
         g = grounding.dim
+        rows_t = torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows)).to(device)  # padding: the zero row
         view_pre = view_pre + grounded @ wv[:, d:].t()
         cand_pre = cand_pre + torch.cat([grounded, grounded.new_zeros(1, g)])[rows_t] @ wc[:, d : d + g].t()
     view = torch.tanh(view_pre + views.bias)
