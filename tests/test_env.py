@@ -303,7 +303,7 @@ def test_contract_soon_test_split(real_data, real_graphs, object_features):
 
     episodes = _spread(load_fao_episodes(real_data / "SOON" / "test.json"))
     env, trajs = _check_contract(real_graphs, object_features, episodes)
-    assert env.tables.feat.shape[2] == object_features.dim
+    assert env.tables.views.shape[2] == object_features.dim
 
 
 @pytest.mark.realdata
@@ -374,6 +374,7 @@ def test_candidate_kernel_matches_the_numpy_formulas(real_graphs, object_feature
     """fill_candidates is one pass over what the plain numpy gathers compute (bit for bit)."""
     from soonav.env.kernels import fill_candidates
     from soonav.env.tables import SceneTables
+    from soonav.features.base import scan_array
     from soonav.scenes.geometry import NUM_VIEWS, wrap_angle
 
     t = SceneTables(object_features)
@@ -384,15 +385,19 @@ def test_candidate_kernel_matches_the_numpy_formulas(real_graphs, object_feature
     heading = rng.uniform(0, 2 * math.pi, 40)
     k = int(t.deg[gnode].max())
     node, view, rel, elev, dist, feat = fill_candidates(
-        gnode, heading, k, t.nbr, t.view, t.row, t.trig, t.heading, t.elevation, t.distance, t.flat, 3
+        gnode, heading, k, t.nbr, t.view, t.trig, t.heading, t.elevation, t.distance, t.dim, 3
     )
     mask = t.nbr[gnode, :k] >= 0
     assert np.array_equal(node, t.nbr[gnode, :k]) and np.array_equal(view, t.view[gnode, :k])
     want_rel = wrap_angle(t.heading[gnode, :k] - heading[:, None]).astype(np.float32) * mask
     np.testing.assert_allclose(rel, want_rel, atol=1e-6)
     assert np.array_equal(elev, t.elevation[gnode, :k]) and np.array_equal(dist, t.distance[gnode, :k])
-    rows = np.where(mask, gnode[:, None] * NUM_VIEWS + t.view[gnode, :k], len(t.flat) - 1)
-    assert np.array_equal(feat[:, :, : t.dim], t.flat[rows])
+    assert not feat[:, :, : t.dim].any()  # the environment fills the views' features: from the table's rows
+    rows = np.where(mask, gnode[:, None] * NUM_VIEWS + t.view[gnode, :k], t.total * NUM_VIEWS)
+    assert np.array_equal(t.row[gnode, :k], rows)
+    stacks = [scan_array(object_features, s, real_graphs.get(s).viewpoints).reshape(-1, t.dim) for s in scans]
+    dense = np.concatenate([*stacks, np.zeros((1, t.dim), dtype=np.float32)])
+    assert t.views.sparse and np.array_equal(t.views.view_rows(rows), dense[rows.reshape(-1)])
     e = t.elevation[gnode, :k]
     base = np.stack([np.sin(want_rel), np.cos(want_rel), np.sin(e), np.cos(e)], axis=-1) * mask[:, :, None]
     np.testing.assert_allclose(feat[:, :, t.dim :], np.tile(base, (1, 1, 3)), atol=1e-6)

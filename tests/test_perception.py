@@ -226,6 +226,28 @@ def test_stats_report_sightings_against_targets(synth) -> None:
     assert after["box_area_elsewhere"] < after["box_area_at_targets"]
 
 
+def test_sighting_store_keeps_the_scans_used_last(synth) -> None:
+    from soonav.scenes.sightings import SightingStore
+
+    scans = sorted({*synth.scans("train"), *synth.scans("test")})[:3]
+    assert len(scans) == 3
+    kept, every = (
+        SightingStore(synth.object_layers, synth.graphs, keep=2),
+        SightingStore(synth.object_layers, synth.graphs, keep=None),
+    )
+    first = kept.get(scans[0])
+    assert kept.get(scans[0]) is first  # kept
+    kept.get(scans[1])
+    kept.get(scans[0])  # used last: kept over scans[1]
+    kept.get(scans[2])
+    assert list(kept._scans) == [scans[0], scans[2]]
+    again = kept.get(scans[1])  # evicted: computed anew, the same sightings
+    assert again is not every.get(scans[1]) and again.by_object == every.get(scans[1]).by_object
+    for scan in scans:
+        every.get(scan)
+    assert len(every._scans) == 3
+
+
 @pytest.mark.realdata
 def test_room_codes_are_inferred_from_objects_and_words(real_data: Path, real_graphs) -> None:
     from soonav.scenes.objects import ObjectStore

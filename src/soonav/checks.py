@@ -7,6 +7,7 @@ wrong type into a silently wrong value; the readers use these instead.
 from __future__ import annotations
 
 import math
+import sys
 
 from soonav.errors import DataError
 
@@ -48,7 +49,7 @@ def viewpoints(value: object, file: str | None, item: object, field: str) -> tup
     bad = next((v for v in value if not isinstance(v, str) or not v), None)
     if bad is not None:
         raise DataError(f"expected viewpoint ids (strings), not {_shown(bad)}", file=file, item=item, field=field)
-    return tuple(value)
+    return tuple(sys.intern(v) for v in value)  # one string per viewpoint id, however many paths name it
 
 
 def _shown(value: object) -> str:

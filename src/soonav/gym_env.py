@@ -232,7 +232,7 @@ class _Setup:
             ),
             "cand_distance": pad(o.cand_distance, 0.0, np.float32),
             "cand_mask": mask.astype(np.int8),
-            "pano": np.take(o.pano_table, o.pano_rows[rows], axis=0).astype(np.float32, copy=False),
+            "pano": o.pano_table.panoramas(o.pano_rows[rows]),
             "instruction": np.stack([self.tokens(int(i)) for i in index]),
             "node": o.node[rows].astype(np.int64),
             "heading": np.mod(o.heading[rows], 2 * math.pi).astype(np.float32)[:, None],

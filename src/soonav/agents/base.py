@@ -29,7 +29,6 @@ from soonav.agents.travel_cost import charged_choice
 from soonav.config import AgentConfig, ConfigError
 from soonav.datasets.episode import Episode
 from soonav.env import STOP, Observation, SoonEnv
-from soonav.env.kernels import sparse_panoramas
 from soonav.env.teachers import exploration_teacher, reference_next_hop, shortest_route_teacher
 from soonav.evaluation.trajectory import Trajectory
 
@@ -497,7 +496,7 @@ class LearnedAgent(Agent):
         """The step's sparse panoramas and candidate angles, recorded for the replay when tracing."""
         d = self.feature_dim
         angle4 = np.ascontiguousarray(obs.cand_feature[:, :, d : d + 4])
-        sparse = sparse_panoramas(obs.pano_table, obs.pano_rows)
+        sparse = obs.pano_table.nonzeros(obs.pano_rows)
         if self.trace is not None:
             self.trace.steps.append(
                 {"sparse": sparse, "cand_view": obs.cand_view, "angle4": angle4, "active": ~obs.done}

@@ -20,6 +20,7 @@ from scipy.sparse.csgraph import dijkstra
 from soonav.datasets.episode import Episode
 from soonav.env.kernels import far_moves, fill_candidates
 from soonav.env.tables import SceneTables
+from soonav.env.views import ViewTable
 from soonav.errors import DataError
 from soonav.evaluation.metrics import SUCCESS_DISTANCE
 from soonav.evaluation.trajectory import Trajectory
@@ -83,15 +84,15 @@ class Observation:
     Candidate arrays are padded with ``cand_node == -1`` / ``cand_mask == False``; angles are
     radians, ``cand_heading`` relative to the agent's heading (that of its last move).
     The panoramas ``pano [B, 36, D]`` are gathered from the stacked scene features on first
-    access (about 2.8 MB a step at batch 64 and D = 301: an agent that does not read them,
-    or gathers ``pano_rows`` of ``pano_table`` on its own device, never pays that copy).
+    access (about 2.8 MB a step at batch 64 and D = 301: an agent that does not read them, or reads
+    the nonzeros of ``pano_rows`` in ``pano_table``, never pays that copy).
     """
 
     episodes: list[Episode]
     node: np.ndarray  # [B] int64, NavGraph index
     viewpoint: list[str]
     pano_rows: np.ndarray  # [B] int64, each agent's row of pano_table
-    pano_table: np.ndarray = field(repr=False)  # [N, 36, D] float32, every loaded scan's view features
+    pano_table: ViewTable = field(repr=False)  # [N, 36, D], every loaded scan's view features
     cand_node: np.ndarray  # [B, K] int64
     cand_mask: np.ndarray  # [B, K] bool
     cand_view: np.ndarray  # [B, K] int64 (-1 padding)
@@ -112,7 +113,7 @@ class Observation:
     def pano(self) -> np.ndarray:
         """The panoramas ``[B, 36, D]`` float32 (gathered once, on first access)."""
         if self._pano is None:
-            self._pano = np.take(self.pano_table, self.pano_rows, axis=0)
+            self._pano = self.pano_table.panoramas(self.pano_rows)
         return self._pano
 
 
@@ -374,16 +375,17 @@ class SoonEnv:
         gnode = self._offset + self._node
         k = max(int(t.deg[gnode].max(initial=0)), 1)
         cand_node, cand_view, rel_heading, elevation, distance, feature = fill_candidates(
-            gnode, self._heading, k, t.nbr, t.view, t.row, t.trig, t.heading, t.elevation, t.distance, t.flat,
+            gnode, self._heading, k, t.nbr, t.view, t.trig, t.heading, t.elevation, t.distance, t.dim,
             cfg.angle_repeat,
         )  # fmt: skip
+        feature[:, :, : t.dim] = t.views.view_rows(t.row[gnode, :k]).reshape(len(gnode), k, t.dim)
         mask = cand_node >= 0
         return Observation(
             episodes=self.episodes,
             node=self._node.copy(),
             viewpoint=[vps[n] for vps, n in zip(self._vps, self._node.tolist())],
             pano_rows=gnode,
-            pano_table=t.feat,
+            pano_table=t.views,
             cand_node=cand_node,
             cand_mask=mask,
             cand_view=cand_view,

@@ -20,23 +20,21 @@ def fill_candidates(
     k: int,
     nbr: np.ndarray,
     view: np.ndarray,
-    row: np.ndarray,
     trig: np.ndarray,
     heading: np.ndarray,
     elevation: np.ndarray,
     distance: np.ndarray,
-    flat: np.ndarray,
+    dim: int,
     angle_repeat: int,
 ):
     """The candidate arrays of a batch in one pass.
 
     Returns ``cand_node``, ``cand_view`` (padding -1), relative heading, elevation and
-    distance ``[B, K]`` and the candidate features ``[B, K, D + 4 * repeat]``:
-    the view's feature row then ``[sin h, cos h, sin e, cos e]`` tiled (relative heading;
-    padding all zero).
+    distance ``[B, K]`` and the candidate features ``[B, K, D + 4 * repeat]``: ``D`` zeros, for the
+    caller to fill with the view's feature row, then ``[sin h, cos h, sin e, cos e]`` tiled (relative
+    heading; padding all zero).
     """
     b = gnode.shape[0]
-    dim = flat.shape[1]
     width = dim + 4 * angle_repeat
     cand_node = np.full((b, k), -1, dtype=np.int64)
     cand_view = np.full((b, k), -1, dtype=np.int64)
@@ -58,10 +56,7 @@ def fill_candidates(
             rel[i, j] = r
             elev[i, j] = elevation[g, j]
             dist[i, j] = distance[g, j]
-            src = flat[row[g, j]]
             out = feature[i, j]
-            for d in range(dim):
-                out[d] = src[d]
             sh, ch = trig[g, j, 0], trig[g, j, 1]
             s = np.float32(sh * ca - ch * sa)
             c = np.float32(ch * ca + sh * sa)
@@ -200,4 +195,51 @@ def sparse_panoramas(table: np.ndarray, rows: np.ndarray):
                 if x != 0.0:
                     row[k], col[k], val[k] = i * views + v, d, x
                     k += 1
+    return row, col, val
+
+
+@numba.njit(cache=True, nogil=True)
+def csr_panoramas(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, rows: np.ndarray, views: int, dim: int):
+    """The dense panoramas ``[len(rows), views, dim]`` of CSR view rows (panorama ``p``'s view ``v`` is row
+    ``views p + v``)."""
+    out = np.zeros((rows.shape[0], views, dim), dtype=np.float32)
+    for i in range(rows.shape[0]):
+        for v in range(views):
+            r = rows[i] * views + v
+            for k in range(indptr[r], indptr[r + 1]):
+                out[i, v, indices[k]] = data[k]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def csr_view_rows(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, rows: np.ndarray, dim: int):
+    """The dense view rows ``[len(rows), dim]`` of CSR rows (a row past the last: zeros)."""
+    out = np.zeros((rows.shape[0], dim), dtype=np.float32)
+    last = indptr.shape[0] - 1
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        if r < 0 or r >= last:
+            continue
+        for k in range(indptr[r], indptr[r + 1]):
+            out[i, indices[k]] = data[k]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def csr_panorama_nonzeros(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, rows: np.ndarray, views: int):
+    """The nonzeros of CSR panoramas ``rows`` as :func:`sparse_panoramas` gives them: ``(row, channel, value)``,
+    row ``views i + v`` for the ``i``-th panorama's view ``v``, row-major."""
+    count = 0
+    for i in range(rows.shape[0]):
+        count += indptr[(rows[i] + 1) * views] - indptr[rows[i] * views]
+    row = np.empty(count, dtype=np.int64)
+    col = np.empty(count, dtype=np.int64)
+    val = np.empty(count, dtype=np.float32)
+    j = 0
+    for i in range(rows.shape[0]):
+        for v in range(views):
+            r = rows[i] * views + v
+            for k in range(indptr[r], indptr[r + 1]):
+                row[j], col[j], val[j] = i * views + v, indices[k], data[k]
+                j += 1
     return row, col, val

@@ -2,7 +2,7 @@
 
 Every node of every loaded scan has a global row; per row: its neighbours (local indices,
 -1 padding), the view each neighbour appears in, its absolute heading and elevation, the
-edge length, and the node's ``[36, D]`` panorama features. The environment gathers a batch's
+edge length, and the node's ``[36, D]`` panorama features (a :class:`ViewTable`). The environment gathers a batch's
 observation from these arrays with a handful of vectorised indexing operations.
 """
 
@@ -12,6 +12,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from soonav.env.views import ViewTable
 from soonav.features.base import ViewFeatures, scan_array
 from soonav.scenes import geometry
 from soonav.scenes.graph import NavGraph
@@ -62,10 +63,9 @@ class SceneTables:
         self.csr_indices = np.zeros(0, dtype=np.int64)
         self.csr_weights = np.zeros(0, dtype=np.float64)
         self.trig = np.zeros((0, 1, 4), dtype=np.float32)
-        # view features flattened to rows (node * 36 + view) plus a trailing zero row, which
-        # padded candidates (view -1) gather; ``feat`` is the [N, 36, D] view of the same memory
-        self.flat = np.zeros((1, self.dim), dtype=np.float32)
-        self.feat = self.flat[:0].reshape(0, geometry.NUM_VIEWS, self.dim)
+        # view features, a panorama a node (its views are rows node * 36 + view; padded candidates read the
+        # row one past the last, zeros)
+        self.views = ViewTable(self.dim)
 
     def __contains__(self, scan: object) -> bool:
         return scan in self.offsets
@@ -95,9 +95,7 @@ class SceneTables:
         self.distance = pad(self.distance, [t["distance"] for t in tables], 0.0)
         self.deg = np.concatenate([self.deg, *[t["deg"] for t in tables]])
         self.position = np.concatenate([self.position, *[g.positions for g in new]])
-        stacks = [scan_array(self.features, g.scan, g.viewpoints).reshape(-1, self.dim) for g in new]
-        self.flat = np.concatenate([self.flat[:-1], *stacks, np.zeros((1, self.dim), dtype=np.float32)])
-        self.feat = self.flat[:-1].reshape(-1, geometry.NUM_VIEWS, self.dim)
+        self.views.extend(scan_array(self.features, g.scan, g.viewpoints) for g in new)  # one scan's stack at a time
         self.width = width
         for g in new:
             self.offsets[g.scan] = self.total
@@ -114,8 +112,9 @@ class SceneTables:
         self.csr_indptr = np.concatenate([*ptr, [nnz]]).astype(np.int64)
         self.csr_indices, self.csr_weights = np.concatenate(ind), np.concatenate(wts)
         valid = self.nbr >= 0
-        # per candidate: its view's row in ``flat`` (padding: the zero row) and the sines and
+        # per candidate: its view's row in ``views`` (padding: one past the last, zeros) and the sines and
         # cosines of its absolute heading and elevation (padding: all zero)
-        self.row = np.where(valid, np.arange(self.total)[:, None] * geometry.NUM_VIEWS + self.view, len(self.flat) - 1)
+        pad_row = self.total * geometry.NUM_VIEWS
+        self.row = np.where(valid, np.arange(self.total)[:, None] * geometry.NUM_VIEWS + self.view, pad_row)
         trig = [np.sin(self.heading), np.cos(self.heading), np.sin(self.elevation), np.cos(self.elevation)]
         self.trig = (np.stack(trig, axis=-1) * valid[:, :, None]).astype(np.float32)

@@ -63,17 +63,24 @@ class CachedFeatures:
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        array = check_view_array(self._load(scan, viewpoint), self.dim, self.source, feature_key(scan, viewpoint))
+        array = self._checked(scan, viewpoint)
         if self.cache:
             array.setflags(write=False)
             self._cache[key] = array
         return array
 
+    def _checked(self, scan: str, viewpoint: str) -> np.ndarray:
+        """The validated features, loaded (not cached)."""
+        return check_view_array(self._load(scan, viewpoint), self.dim, self.source, feature_key(scan, viewpoint))
+
     def scan_array(self, scan: str, viewpoints: Sequence[str]) -> np.ndarray:
-        """Features of many viewpoints of one scan, stacked ``[N, 36, dim]``."""
+        """Features of many viewpoints of one scan, stacked ``[N, 36, dim]``. The caller keeps the stack: what
+        was not cached yet is not cached now (a viewpoint's features held twice cost a real house's training
+        a third of a GB)."""
         out = np.empty((len(viewpoints), NUM_VIEWS, self.dim), dtype=np.float32)
         for i, vp in enumerate(viewpoints):
-            out[i] = self(scan, vp)
+            hit = self._cache.get((scan, vp))
+            out[i] = hit if hit is not None else self._checked(scan, vp)
         return out
 
     def clear(self) -> None:

@@ -11,7 +11,7 @@ The targets never come from here: they stay the annotated viewpoints and boxes.
 from __future__ import annotations
 
 import os
-from collections import defaultdict
+from collections import OrderedDict, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -125,20 +125,29 @@ def scan_sightings(
 
 
 class SightingStore:
-    """Sightings per scan from an object layer (computed once per scan, then kept)."""
+    """Sightings per scan from an object layer, computed on first use; the ``keep`` scans used last are kept
+    (None: every one). The environment reads a scan's features once and keeps them: holding every training
+    house's sightings besides (80 MB for fao-reverie's 60) bought nothing."""
 
-    def __init__(self, layers: ObjectLayerStore, graphs: GraphStore, sight_range: float = SIGHT_RANGE):
+    def __init__(
+        self, layers: ObjectLayerStore, graphs: GraphStore, sight_range: float = SIGHT_RANGE, keep: int | None = 8
+    ):
         self.layers, self.graphs, self.sight_range = layers, graphs, float(sight_range)
-        self._scans: dict[str, ScanSightings] = {}
+        self.keep = keep
+        self._scans: OrderedDict[str, ScanSightings] = OrderedDict()
 
     def get(self, scan: str) -> ScanSightings:
         """The scan's sightings."""
         hit = self._scans.get(scan)
-        if hit is None:
-            graph = self.graphs.get(scan)
-            visible = visible_flags(connectivity_file(Path(self.graphs.root), scan), graph)
-            index = self.layers.objects.get(scan)
-            hit = self._scans[scan] = scan_sightings(self.layers.get(scan), index, graph, visible, self.sight_range)
+        if hit is not None:
+            self._scans.move_to_end(scan)
+            return hit
+        graph = self.graphs.get(scan)
+        visible = visible_flags(connectivity_file(Path(self.graphs.root), scan), graph)
+        index = self.layers.objects.get(scan)
+        hit = self._scans[scan] = scan_sightings(self.layers.get(scan), index, graph, visible, self.sight_range)
+        while self.keep is not None and len(self._scans) > max(self.keep, 1):
+            self._scans.popitem(last=False)
         return hit
 
     __getitem__ = get
