@@ -481,3 +481,4 @@ def test_the_full_budget_decays_its_learning_rate_and_short_trains_as_before() -
     config = apply_overrides(RunConfig(agent_name="gbe"), list(BUDGETS["full"].overrides()))
     assert config.train.lr_schedule == "cosine" and config.train.iterations == 1625
     assert config.train.iterations * config.train.batch_size >= 103_000  # one epoch of fao-reverie's train split
+    assert config.train.eval_max_episodes == 1000 and config.train.final_eval_max_episodes == 0  # the final on all

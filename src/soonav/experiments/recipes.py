@@ -133,14 +133,18 @@ BUDGETS = {
     # models score as the batch-16 runs' did (SR / SPL 17.4 / 9.4 and 15.3 / 7.5 against 15.8 / 8.7 and 16.1 / 7.9);
     # their last ones are 2.6 SR lower (15.4 and 13.6 against 17.0 and 17.2, inside each other's intervals). The
     # rate stays the default Adam 1e-3: 2e-3 at 64 (seed 0) ended below it, SPL -1.4 [-2.4, -0.4] (separated), SR
-    # -1.5 [-3.4, +0.5]. ``minutes``: the 600 told for 6,500 x 16, halved by that 2x (not timed end to end).
+    # -1.5 [-3.4, +0.5]. ``minutes``: the 600 told for 6,500 x 16, halved by that 2x. Evaluations during training
+    # score 1,000 episodes spread over each validation split (fao-reverie's have 10 starts an item: 17,750 episodes in
+    # val_unseen_house; every one of them at 13 evaluations would be about 2 h of the run); the final evaluation
+    # scores every episode. Timed end to end (results/full-budget-gbe-fao-reverie): GBE one epoch 79 min at a94421d's
+    # speed, <S1> at b102177's, the other core training.
     "full": Budget(
         "full",
         "default",
         iterations=1625,
         batch_size=64,
         eval_every=125,
-        eval_max_episodes=0,
+        eval_max_episodes=1000,
         minutes=300,
         lr_schedule="cosine",
     ),
