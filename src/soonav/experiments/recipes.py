@@ -137,7 +137,7 @@ BUDGETS = {
     # score 1,000 episodes spread over each validation split (fao-reverie's have 10 starts an item: 17,750 episodes in
     # val_unseen_house; every one of them at 13 evaluations would be about 2 h of the run); the final evaluation
     # scores every episode. Timed end to end (results/full-budget-gbe-fao-reverie): GBE one epoch 79 min at a94421d's
-    # speed, <S1> at b102177's, the other core training.
+    # speed, 65 min at b102177's (peak RSS 3.4 and 2.3 GB), the other core training.
     "full": Budget(
         "full",
         "default",
