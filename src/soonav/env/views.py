@@ -1,6 +1,6 @@
 """Every loaded panorama's view features ``[N, 36, D]``, held dense or, when they are mostly zeros (object
 features: about 1% nonzero on the real houses), as compressed sparse rows: 370 MB dense for fao-reverie's 60
-training houses, 15 MB sparse.
+training houses, 10 MB sparse.
 
 The environment reads them three ways, each the same whichever way they are held: whole panoramas
 (:meth:`ViewTable.panoramas`), their nonzeros (:meth:`ViewTable.nonzeros`, what the agents' sparse encoders
