@@ -33,7 +33,7 @@ class ViewTable:
         self._data = np.zeros(0, dtype=np.float32)
 
     def __len__(self) -> int:
-        return len(self._indptr) // NUM_VIEWS if self.sparse else len(self._dense)
+        return (len(self._indptr) - 1) // NUM_VIEWS if self.sparse else len(self._dense)
 
     @property
     def shape(self) -> tuple[int, int, int]:
