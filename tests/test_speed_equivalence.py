@@ -20,7 +20,7 @@ from test_training_fixtures import write_tiny_benchmark
 
 from soonav.agents import channel_words, make_agent
 from soonav.agents.encoders import ActionScorer, CrossModalAttention, LanguageEncoder
-from soonav.agents.graph_planner import GCN, graph_output, normalised_adjacency
+from soonav.agents.graph_planner import GCN, GraphMemory, graph_output, normalised_adjacency
 from soonav.agents.text import build_vocab
 from soonav.config import AgentConfig, FeatureConfig
 from soonav.data import Benchmark
@@ -333,3 +333,95 @@ def test_fused_encoder_equals_the_dense_layers(dense_views: bool, monkeypatch) -
     picked = torch.cat([x, torch.zeros(1, d)])[torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows))]
     tiled = torch.from_numpy(angle4).repeat(1, angle // 4)
     assert torch.allclose(cand, torch.tanh(cands(torch.cat([picked, tiled], 1))), atol=TOL)
+
+
+def test_fused_encoders_kept_weight_copy_follows_the_weight() -> None:
+    """Outside autograd the candidates' transposed weight is kept between steps: an optimiser step (an in-place
+    change) and a load make a new one, so the encoding is always the current weights'."""
+    from soonav.agents import encoders
+
+    torch.manual_seed(0)
+    rows, d, h, angle = 6, 5, 4, 8
+    views, cands = torch.nn.Linear(d, h), torch.nn.Linear(d + angle, h)
+    x = torch.randn(rows, d) * (torch.rand(rows, d) < 0.5)
+    cand_rows, angle4 = np.array([0, 2, 5, -1]), np.zeros((4, 4), dtype=np.float32)
+    sparse = encoders.sparse_rows(x.numpy())
+    picked = torch.cat([x, torch.zeros(1, d)])[torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows))]
+
+    def encoded() -> torch.Tensor:
+        with torch.no_grad():
+            return encoders.fused_encode(views, cands, sparse, rows, cand_rows, angle4)[1]
+
+    def expected() -> torch.Tensor:
+        with torch.no_grad():
+            return torch.tanh(cands(torch.cat([picked, torch.zeros(len(cand_rows), angle)], 1)))
+
+    first = encoded()
+    assert torch.allclose(first, expected(), atol=TOL) and torch.equal(encoded(), first)  # the kept copy reused
+    opt = torch.optim.SGD(cands.parameters(), lr=1.0)
+    cands.weight.grad = torch.ones_like(cands.weight)
+    opt.step()
+    assert torch.allclose(encoded(), expected(), atol=TOL) and not torch.allclose(encoded(), first)
+    cands.load_state_dict({"weight": torch.randn(h, d + angle), "bias": cands.bias.detach()})
+    assert torch.allclose(encoded(), expected(), atol=TOL)
+    assert "_bag_weight" not in "".join(cands.state_dict())
+
+
+@pytest.mark.parametrize("size", [100, 3000, 40000])
+def test_fast_tanh_equals_torch_tanh_values_and_gradients(size: int) -> None:
+    """Below and above the sizes where NumPy's kernel takes over, with and without autograd; float64 passes
+    through to ``torch.tanh``."""
+    from soonav.agents.activations import tanh
+
+    torch.manual_seed(0)
+    x = (torch.randn(size) * 3).requires_grad_()
+    y, ref = tanh(x), torch.tanh(x)
+    assert torch.allclose(y, ref, atol=1e-6) and y.requires_grad
+    g = torch.randn(size)
+    assert torch.allclose(torch.autograd.grad(y, x, g)[0], torch.autograd.grad(ref, x, g)[0], atol=1e-6)
+    with torch.no_grad():
+        assert torch.allclose(tanh(x), ref, atol=1e-6)
+    wide = torch.randn(size, dtype=torch.float64)
+    assert torch.equal(tanh(wide), torch.tanh(wide))
+    strided = torch.randn(2, size)[:, ::2].T  # not contiguous
+    assert torch.allclose(tanh(strided), torch.tanh(strided), atol=1e-6)
+
+
+def test_acted_rows_read_the_stops_of_the_acted_pairs_only() -> None:
+    from soonav.agents.base import ActedRows
+
+    acted = np.array([[True, True, True], [True, False, True], [False, False, True]])  # [T, B]
+    flat = np.flatnonzero(acted)
+    values = torch.arange(len(flat) * 2, dtype=torch.float32).view(-1, 2)
+    rows = ActedRows(values, flat, 3)
+    grid = torch.zeros(9, 2).index_copy(0, torch.from_numpy(flat), values).view(3, 3, 2)
+    step, episode = np.array([2, 0, 1]), np.array([2, 1, 0])
+    assert torch.equal(rows.at(step, episode), grid[step, episode])
+    with pytest.raises(IndexError):
+        rows.at(np.array([1]), np.array([1]))  # episode 1 had ended at step 1
+
+
+def test_an_agents_device_follows_a_move(setup) -> None:
+    """:attr:`Agent.device` is read once and again after ``.to()`` (here to the meta device: no memory)."""
+    features, env, _, vocab = setup
+    agent = make_agent("gbe", AgentConfig(), vocab, features.dim, env.config.angle_dim, channel_words(features))
+    assert agent.device == torch.device("cpu")
+    agent.to("meta")
+    assert agent.device == torch.device("meta")
+
+
+def test_greedy_graph_memory_written_in_place_equals_the_autograd_one() -> None:
+    """Without autograd the memory's feature tables are updated in place: the features equal those of the same
+    updates with autograd on, at every step."""
+    rng = np.random.default_rng(3)
+    b, h = 2, 4
+    own, cands = torch.randn(5, b, h), torch.randn(5, b, 3, h)
+    graph, plain = GraphMemory(b, h), GraphMemory(b, h)
+    for t in range(5):
+        here = np.array([t, t + 1])
+        cand = np.stack([rng.choice(np.arange(10, 20), 3, replace=False) for _ in range(b)])
+        cand[1, 2] = -1
+        graph.update(np.ones(b, dtype=bool), here, cand, own[t].requires_grad_(), cands[t])
+        with torch.no_grad():
+            plain.update(np.ones(b, dtype=bool), here, cand, own[t].detach(), cands[t])
+        assert torch.allclose(graph.features()[0], plain.features()[0], atol=TOL)

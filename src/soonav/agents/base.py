@@ -46,8 +46,8 @@ class StepOutput:
 
     logits: torch.Tensor
     action_nodes: np.ndarray  # [B, A] int64, -1 for STOP and padding
-    state: torch.Tensor  # f~ [B, H]
-    views: torch.Tensor  # projected panorama [B, 36, H]
+    state: torch.Tensor | None  # f~ [B, H] (None where nothing reads it: a traced rollout's choices)
+    views: torch.Tensor | None  # projected panorama [B, 36, H] (None likewise, or where a replay kept the stops' only)
     value: torch.Tensor | None = None
     extra: dict = field(default_factory=dict)
 
@@ -110,6 +110,25 @@ def select_panoramas(
     position = np.cumsum(keep) - 1
     kept = row[chosen]
     return position[kept // 36] * 36 + kept % 36, col[chosen], val[chosen]
+
+
+@dataclass
+class ActedRows:
+    """A replay's ``[T, B, ...]`` outputs held at the (step, episode) pairs that acted only: ``values [R, ...]``
+    at ``flat [R]``, the ascending rows of the flat ``T B`` grid (what :func:`trace_active` marks), ``batch`` B.
+    The grid itself (mostly rows that are never read) is not built."""
+
+    values: torch.Tensor
+    flat: np.ndarray
+    batch: int
+
+    def at(self, step: np.ndarray, episode: np.ndarray) -> torch.Tensor:
+        """The values ``[E, ...]`` of the pairs ``(step[e], episode[e])``, each one that acted."""
+        want = np.asarray(step) * self.batch + np.asarray(episode)
+        position = np.searchsorted(self.flat, want)
+        if not np.array_equal(self.flat[np.minimum(position, len(self.flat) - 1)], want):
+            raise IndexError("a (step, episode) pair that did not act")
+        return self.values[torch.from_numpy(position).to(self.values.device)]
 
 
 def trace_active(steps: list[dict]) -> np.ndarray:
@@ -183,11 +202,19 @@ class Agent(nn.Module):
         value = getattr(self.config, f"{name}_weight")
         return float(self.defaults.get(name, 0.0) if value is None else value)
 
+    _device: torch.device | None = None  # :attr:`device`, read once after each move (``_apply``)
+
     @property
     def device(self) -> torch.device:
         """Where the parameters live (CPU for parameter-free agents)."""
-        p = next(self.parameters(), None)
-        return p.device if p is not None else torch.device("cpu")
+        if self._device is None:
+            p = next(self.parameters(), None)
+            self._device = p.device if p is not None else torch.device("cpu")
+        return self._device
+
+    def _apply(self, fn, recurse: bool = True):  # noqa: ANN001, ANN202 - nn.Module's: .to(), .cuda(), ... move parameters
+        self._device = None
+        return super()._apply(fn, recurse)
 
     # --- the interface --------------------------------------------------------------------
     def reset(self, episodes: list[Episode]) -> None:
@@ -258,9 +285,12 @@ class Agent(nn.Module):
             self.trace, self.lean = None, True
         return rec
 
-    def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, list[dict]]:
+    def replay(
+        self, trace: Trace
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor | ActedRows, list[dict]]:  # fmt: skip
         """Every step's logits ``[T, B, A]``, values ``[T, B]``, states ``[T, B, H]``, views ``[T, B, 36, H]``
-        and extras, with gradients, from a :class:`Trace`."""
+        (or :class:`ActedRows` of them: the rollout's step outputs then carry no views) and extras, with gradients,
+        from a :class:`Trace`."""
         raise NotImplementedError
 
     def _replay_into(self, rec: Rollout) -> None:
@@ -273,12 +303,14 @@ class Agent(nn.Module):
         rec.entropies = list((-(logp.exp() * logp.clamp(min=-1e4)).sum(2)).unbind(0))
         rec.logits, rec.values = list(logits.unbind(0)), list(values.unbind(0))
         none = np.zeros((0, 0), dtype=np.int64)
+        step_views = [None] * len(rec.logits) if isinstance(views, ActedRows) else views.unbind(0)
         rec.outputs = [StepOutput(z, none, s, w, v, e) for z, s, w, v, e in zip(
-            rec.logits, states.unbind(0), views.unbind(0), rec.values, extras)]  # fmt: skip
+            rec.logits, states.unbind(0), step_views, rec.values, extras)]  # fmt: skip
         if trace.stops and hasattr(self, "loc"):
             t, b, centres = (np.array(x) for x in zip(*trace.stops))
             ti, bi = torch.from_numpy(t).to(logp.device), torch.from_numpy(b).to(logp.device)
-            rec.loc_loss = self.loc.loss(states[ti, bi], views[ti, bi], centres, np.ones(len(t), dtype=bool))
+            stop_views = views.at(t, b) if isinstance(views, ActedRows) else views[ti, bi]
+            rec.loc_loss = self.loc.loss(states[ti, bi], stop_views, centres, np.ones(len(t), dtype=bool))
 
     def _rollout(self, env: SoonEnv, episodes: list[Episode], mode: str, teacher: str | None = None) -> Rollout:
         trace = self.trace
@@ -386,7 +418,8 @@ def choose(logits: torch.Tensor, mode: str, target: np.ndarray | None) -> np.nda
     if mode == "teacher":
         return np.where(target == IGNORE, greedy, target)
     if mode == "sample":
-        return torch.distributions.Categorical(logits=logits.detach()).sample().cpu().numpy()
+        # Categorical(logits).sample(): the same draw (softmax, one multinomial), without the distribution object
+        return torch.multinomial(torch.softmax(logits.detach(), 1), 1, True).squeeze(1).cpu().numpy()
     return greedy
 
 

@@ -9,6 +9,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from soonav.agents.activations import tanh
 from soonav.agents.text import Vocab, tokenize
 from soonav.scenes import geometry
 
@@ -198,6 +199,20 @@ def sparse_rows(features: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 DENSE_ABOVE = 0.03
 
 
+def bag_weight(layer: nn.Linear, stop: int) -> torch.Tensor:
+    """``layer.weight[:, :stop].t()``, contiguous (the bag kernel's layout). Outside autograd (a rollout's steps)
+    the copy is kept on the layer until the weight changes (an optimiser step, a load) or moves."""
+    weight = layer.weight
+    if torch.is_grad_enabled() and weight.requires_grad:
+        return weight[:, :stop].t().contiguous()
+    key = (weight.data_ptr(), weight._version, stop)
+    held = getattr(layer, "_bag_weight", None)
+    if held is None or held[0] != key:
+        held = (key, weight.detach()[:, :stop].t().contiguous())
+        layer._bag_weight = held  # a plain attribute: not a buffer, not in the state dict
+    return held[1]
+
+
 def fused_encode(
     views: nn.Linear,
     cands: nn.Linear,
@@ -234,14 +249,14 @@ def fused_encode(
         dense[torch.from_numpy(row).to(device), index] = weights
         view_pre = dense @ wv[:, :d].t()
     else:  # contiguous weight: the fast bag kernel
-        view_pre = F.embedding_bag(index, wv[:, :d].t().contiguous(), offsets, mode="sum", per_sample_weights=weights)
+        view_pre = F.embedding_bag(index, bag_weight(views, d), offsets, mode="sum", per_sample_weights=weights)
     # each candidate's bag: its view row's nonzeros (none for padding: a zero row)
     lens = np.where(cand_rows >= 0, np.bincount(row, minlength=rows)[np.maximum(cand_rows, 0)], 0)
     cand_offsets = np.cumsum(lens) - lens
     pick = np.repeat(starts[np.maximum(cand_rows, 0)] - cand_offsets, lens) + np.arange(lens.sum())
     pick = torch.from_numpy(pick).to(device)
     cand_pre = F.embedding_bag(
-        index[pick], wc[:, :d].t().contiguous(), torch.from_numpy(cand_offsets).to(device), mode="sum",
+        index[pick], bag_weight(cands, d), torch.from_numpy(cand_offsets).to(device), mode="sum",
         per_sample_weights=weights[pick],
     )  # fmt: skip
     if grounding is not None and relevance is not None and batch_of_row is not None:
@@ -253,10 +268,10 @@ def fused_encode(
         rows_t = torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows)).to(device)  # padding: the zero row
         view_pre = view_pre + grounded @ wv[:, d:].t()
         cand_pre = cand_pre + torch.cat([grounded, grounded.new_zeros(1, g)])[rows_t] @ wc[:, d : d + g].t()
-    view = torch.tanh(view_pre + views.bias)
+    view = tanh(view_pre + views.bias)
     repeat = (wc.shape[1] - wv.shape[1]) // 4
     angle_w = wc[:, wv.shape[1] :].reshape(h, repeat, 4).sum(1)  # the tiled angle channels, folded
-    cand = torch.tanh(cand_pre + torch.from_numpy(angle4).to(device) @ angle_w.t() + cands.bias)
+    cand = tanh(cand_pre + torch.from_numpy(angle4).to(device) @ angle_w.t() + cands.bias)
     return view, cand
 
 
@@ -271,13 +286,13 @@ class CrossModalAttention(nn.Module):
     def forward(self, state: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """``f~ [B, H]`` from a state ``[B, H]`` and word contexts ``[B, L, H]``."""
         attended, _ = self.attn(state, ctx, mask)
-        return torch.tanh(self.out(torch.cat([attended, state], dim=1)))
+        return tanh(self.out(torch.cat([attended, state], dim=1)))
 
     def over_steps(self, states: torch.Tensor, ctx: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """:meth:`forward` of every step's states ``[T, B, H]`` over the episodes' words ``[B, L, H]`` at once:
         ``[T, B, H]`` (a replay's queries share their episode's words: no copy of them per step)."""
         attended = self.attn.many(states.transpose(0, 1), ctx, mask).transpose(0, 1)
-        return torch.tanh(self.out(torch.cat([attended, states], dim=2)))
+        return tanh(self.out(torch.cat([attended, states], dim=2)))
 
 
 class ActionScorer(nn.Module):
@@ -300,7 +315,7 @@ class ActionScorer(nn.Module):
         stop_cand = self.stop.expand(batch, -1) if stop is None else self.stop + stop
         cands = torch.cat([stop_cand.unsqueeze(1), candidates], dim=1)
         w = self.fuse.weight  # W [f~, c] = W_s f~ + W_c c: the state's half once per row, not per candidate
-        fused = torch.tanh(torch.addmm(self.fuse.bias, state, w[:, :h].t()).unsqueeze(1) + cands @ w[:, h:].t())
+        fused = tanh(torch.addmm(self.fuse.bias, state, w[:, :h].t()).unsqueeze(1) + cands @ w[:, h:].t())
         logits = self.score(fused).squeeze(2)
         full_mask = torch.cat([torch.ones(batch, 1, dtype=torch.bool, device=mask.device), mask], dim=1)
         return logits.masked_fill(~full_mask, -1e9)
@@ -317,8 +332,8 @@ class ActionScorer(nn.Module):
         own = torch.addmm(self.fuse.bias, state, w[:, :h].t())  # [B, H]
         stop_cand = self.stop.expand(batch, -1) if stop is None else self.stop + stop
         score = self.score.weight[0]
-        stop_logit = torch.tanh(own + stop_cand @ w[:, h:].t()) @ score + self.score.bias
-        picked = torch.tanh(own[rows] + entries @ w[:, h:].t()) @ score + self.score.bias
+        stop_logit = tanh(own + stop_cand @ w[:, h:].t()) @ score + self.score.bias
+        picked = tanh(own[rows] + entries @ w[:, h:].t()) @ score + self.score.bias
         grid = stop_logit.new_full((batch, width), -1e9).index_put((rows, cols), picked)
         return torch.cat([stop_logit.unsqueeze(1), grid], dim=1)
 

@@ -30,9 +30,17 @@ import numpy as np
 import torch
 from torch import nn
 
-from soonav.agents.base import LearnedAgent, StepOutput, Trace, scatter_rows, stack_padded, trace_active
+from soonav.agents.activations import tanh
+from soonav.agents.base import ActedRows, LearnedAgent, StepOutput, Trace, scatter_rows, stack_padded, trace_active
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
-from soonav.agents.graph_planner import GCN, GraphMemory, NodeFeatures, normalised_adjacency, replayed_nodes, snapshot
+from soonav.agents.graph_planner import (
+    GCN,
+    GraphMemory,
+    NodeFeatures,
+    normalised_adjacency,
+    replayed_nodes,
+    snapshot,
+)
 from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
 
@@ -89,7 +97,7 @@ class GBE(LearnedAgent):
         rows = np.flatnonzero(~obs.done)
         at = torch.from_numpy(rows).to(self.device)
         views, cands = self.encode(obs, rows)  # [R, 36, H], [R, K, H]
-        own = torch.tanh(self.node_proj(self.drop(self.views(views, self.summary[at]), "pool", rows)))
+        own = tanh(self.node_proj(self.drop(self.views(views, self.summary[at]), "pool", rows)))
         own_all = scatter_rows(own, at, b)
         plan = self.plan(obs, own_all, scatter_rows(cands, at, b))
         self.h, self.c = self.cell(torch.cat([plan.graph, own_all], dim=1), (self.h, self.c))
@@ -97,6 +105,8 @@ class GBE(LearnedAgent):
         scored = self.score(state, plan.features[at], plan.travel[at], plan.frontier[at], plan.current[at])
         logits = scatter_rows(scored, at, b, -1e9)
         nodes = np.concatenate([np.full((b, 1), -1, dtype=np.int64), plan.slots], axis=1)
+        if self.trace is not None:  # a traced rollout only chooses: its replay computes the state, views and value
+            return StepOutput(logits, nodes, None, None)
         value = scatter_rows(self.value_head(state).squeeze(1), at, b)
         return StepOutput(logits, nodes, scatter_rows(state, at, b), scatter_rows(views, at, b), value)
 
@@ -137,8 +147,10 @@ class GBE(LearnedAgent):
         adjacency = normalised_adjacency(torch.from_numpy(snap["adjacency"]).to(self.device), mask)
         dev = self.device
         active = torch.from_numpy(~obs.done).to(dev)[:, None]  # a finished episode's graph is not computed
+        local = torch.from_numpy(snap["local"]).to(dev)
+        graph = self.gcn.local_mean(feats, adjacency, local, mask & active)
         return Plan(
-            graph=self.gcn.local_mean(feats, adjacency, torch.from_numpy(snap["local"]).to(dev), mask & active),
+            graph=graph,
             features=feats,
             frontier=torch.from_numpy(snap["frontier"]).to(dev) & active,
             travel=torch.from_numpy(snap["travel"]).to(dev),
@@ -154,7 +166,7 @@ class GBE(LearnedAgent):
         nodes = np.concatenate([np.full((b, 1), -1, dtype=np.int64), mem.slot_nodes()], axis=1)
         return nodes, np.concatenate([np.ones((b, 1), dtype=bool), mem.frontier()], axis=1)
 
-    def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, list[dict]]:
+    def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, ActedRows, list[dict]]:
         """All steps at once: node features rebuilt from every step's encodings (cumulative candidate
         means, own encodings from the visit on), one GCN over the graphs, one LSTM pass. Only the (step,
         episode) pairs that acted are computed (an episode's steps after it ended hold -1e9 logits, value 0)."""
@@ -168,7 +180,7 @@ class GBE(LearnedAgent):
         mask = self.replay_mask("pool", pooled.new_empty(t_n, b, h))
         if mask is not None:
             pooled = pooled * mask.view(t_n * b, h)[picked]
-        own_r = torch.tanh(self.node_proj(pooled))
+        own_r = tanh(self.node_proj(pooled))
         own = scatter_rows(own_r, picked, t_n * b).view(t_n, b, h)
         cands = scatter_rows(cands_r, picked, t_n * b).view(t_n, b, *cands_r.shape[1:])
         feats = replayed_nodes(steps, own, cands)[picked]  # [R, N] of H: read where the GCN and scorer do
@@ -192,7 +204,7 @@ class GBE(LearnedAgent):
         logits = scatter_rows(logits_r, picked, t_n * b, -1e9).view(t_n, b, n + 1)
         values = scatter_rows(self.value_head(state).squeeze(1), picked, t_n * b).view(t_n, b)
         states = scatter_rows(state, picked, t_n * b).view(t_n, b, h)
-        views = scatter_rows(views_r, picked, t_n * b).view(t_n, b, 36, h)
+        views = ActedRows(views_r, np.flatnonzero(acted), b)  # the localisation loss reads the stops' only
         return logits, values, states, views, [{} for _ in steps]
 
     def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:

@@ -2,18 +2,21 @@
 
 Slots are per-episode, assigned in order of first observation. A visited node's feature is
 its own panorama encoding; an observed-but-unvisited node's is the mean of every candidate
-feature seen for it. The GCN is a dense, padded batched matmul over the row-normalised
-``A + I``, computed at the nodes its read-out depends on (:meth:`GCN.local_mean`); a replay's
-node features are rows of one table of running means and visit encodings (:class:`NodeFeatures`).
+feature seen for it. The GCN runs over the row-normalised ``A + I``: as a dense batched matmul
+(:meth:`GCN.forward`), or at the nodes its read-out depends on only, as sums over those nodes' links
+(:meth:`GCN.local_mean`, what the agents use); a replay's node features are rows of one table of
+running means and visit encodings (:class:`NodeFeatures`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 from soonav.agents.base import stack_padded
 
@@ -23,14 +26,6 @@ def normalised_adjacency(adjacency: torch.Tensor, mask: torch.Tensor) -> torch.T
     eye = torch.diag_embed(mask.to(adjacency.dtype))
     a = adjacency * (mask.unsqueeze(1) & mask.unsqueeze(2)).to(adjacency.dtype) + eye
     return a / a.sum(-1, keepdim=True).clamp(min=1.0)
-
-
-def take_rows(x: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-    """``x[b, index[b, w]]`` ``[B, W, ...]`` of ``x [B, N, ...]`` and ``index [B, W]`` (one ``index_select``: on a
-    CPU several times faster than ``gather`` with an expanded index, forwards and backwards)."""
-    b, n = x.shape[:2]
-    flat = (index + torch.arange(b, device=index.device)[:, None] * n).reshape(-1)
-    return x.reshape(b * n, *x.shape[2:]).index_select(0, flat).view(*index.shape, *x.shape[2:])
 
 
 class NodeFeatures:
@@ -92,30 +87,64 @@ class GCN(nn.Module):
         (one hop out), the features read at one hop further; as ``A (x W + b) = (A x) W + b`` where the rows
         of ``A`` sum to 1. ``features``: ``V [B, N, H]`` or :class:`NodeFeatures` (read at those nodes only).
 
+        The nodes of every graph are one flat list a layer (no padding to the largest graph), and ``A x`` a
+        weighted sum over each node's links (an ``EmbeddingBag``): the work is the needed nodes' and edges'.
+
         ``rows [B, N]`` (optional): the nodes whose layer outputs may be computed, the valid slots (``A``'s other
         columns are zero: the same output) of the graphs whose output is used (another graph's may be anything)."""
         nodes = features if isinstance(features, NodeFeatures) else NodeFeatures.dense(features)
-        linked = (adjacency > 0).to(adjacency.dtype)
-        need = [local if rows is None else local & rows]  # from the read-out back to the features
-        for _ in self.layers:
-            reads = torch.bmm(need[0].to(linked.dtype).unsqueeze(1), linked).squeeze(1) > 0
-            need.insert(0, need[0] | (reads if rows is None else reads & rows))
-        orders = [  # each set's nodes first, in slot order, then the rest (the largest set's width kept)
-            (torch.sort(at.to(torch.int8), dim=1, descending=True, stable=True).indices, max(int(at.sum(1).max()), 1))
-            for at in need
-        ]
-        (full, width), n = orders[0], adjacency.shape[2]
-        prev = full[:, :width]
-        x = nodes.at(prev)  # [B, W, H]: the features where the first layer reads them
-        for layer, (full_next, w_next) in zip(self.layers, orders[1:]):
-            nxt = full_next[:, :w_next]
-            position = torch.empty_like(full).scatter_(1, full, torch.arange(n, device=full.device).expand_as(full))
-            at = position.gather(1, nxt).clamp(max=prev.shape[1] - 1)  # [B, W']: each row's place in x
-            a = take_rows(adjacency, nxt).gather(2, prev[:, None, :].expand(-1, nxt.shape[1], -1))  # [B, W', W]
-            out = take_rows(x, at) + torch.relu(layer(torch.bmm(a, x)))  # a: the rows' links into x
-            x, prev, full = out, nxt, full_next  # a padding row may hold anything: no needed row reads it
-        weight = need[-1].gather(1, prev).to(x.dtype)  # 1 on the local rows, 0 on padding
-        return (x * weight[..., None]).sum(1) / weight.sum(1, keepdim=True).clamp(min=1.0)
+        dev = nodes.table.device
+
+        def tensor(values: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(values).to(dev)
+
+        a = _numpy(adjacency)
+        hops = read_out_hops(a, _numpy(local), None if rows is None else _numpy(rows), len(self.layers))
+        x = nodes.table.index_select(0, nodes.index[tensor(hops.inputs[0]), tensor(hops.inputs[1])])  # [M, H]
+        for layer, (source, weight, offsets, own) in zip(self.layers, hops.layers):
+            summed = F.embedding_bag(tensor(source), x, tensor(offsets), mode="sum", per_sample_weights=tensor(weight))
+            x = x.index_select(0, tensor(own)) + torch.relu(layer(summed))  # (A x) W + b at the wanted nodes
+        total = x.new_zeros(len(a), x.shape[1]).index_add_(0, tensor(hops.graph), x)
+        return total / tensor(np.maximum(np.bincount(hops.graph, minlength=len(a)), 1).astype(np.float32))[:, None]
+
+
+def _numpy(values: torch.Tensor | np.ndarray) -> np.ndarray:
+    return values if isinstance(values, np.ndarray) else values.detach().cpu().numpy()
+
+
+@dataclass
+class ReadOutHops:
+    """Where :meth:`GCN.local_mean` computes, as flat lists (graph by graph, slots in order): the first layer's
+    input nodes ``inputs (graph, slot)``; per layer, each output node's links into the previous layer's rows
+    (``source`` rows, ``weight`` A's entries, ``offsets`` where each node's links start) and its own row there
+    (``own``, the residual); ``graph``: the last layer's nodes' graphs (the read-out's mean)."""
+
+    inputs: tuple[np.ndarray, np.ndarray]
+    layers: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]
+    graph: np.ndarray
+
+
+def read_out_hops(adjacency: np.ndarray, local: np.ndarray, rows: np.ndarray | None, layers: int) -> ReadOutHops:
+    """:class:`ReadOutHops` of a normalised ``adjacency [B, N, N]`` (``A + I``: every node links to itself), the
+    read-out's ``local [B, N]`` nodes and the allowed ``rows [B, N]`` (or None): the nodes each layer needs, from
+    the read-out back to the features, one hop further each."""
+    linked = adjacency > 0
+    need = [local if rows is None else local & rows]
+    for _ in range(layers):
+        reads = np.matmul(need[0][:, None, :].astype(np.float32), linked.astype(np.float32))[:, 0] > 0
+        need.insert(0, need[0] | (reads if rows is None else reads & rows))
+    graph, node = np.nonzero(need[0])
+    inputs = (graph, node)
+    steps = []
+    for wanted in need[1:]:
+        position = np.full(need[0].shape, -1, dtype=np.int64)
+        position[graph, node] = np.arange(len(graph))  # each input node's row
+        graph, node = np.nonzero(wanted)
+        edge, col = np.nonzero(linked[graph, node])  # row-major: each output node's links, in order
+        weight = adjacency[graph[edge], node[edge], col].astype(np.float32)
+        offsets = np.searchsorted(edge, np.arange(len(graph)))
+        steps.append((position[graph[edge], col], weight, offsets, position[graph, node]))
+    return ReadOutHops(inputs, steps, graph)
 
 
 class GraphMemory:
@@ -216,10 +245,12 @@ class GraphMemory:
             return
         dev = self.device
         bi, si = torch.from_numpy(rows).to(dev), torch.from_numpy(s0).to(dev)
-        self.vis_feat = self.vis_feat.index_put((bi, si), pano[bi])
+        graph = torch.is_grad_enabled()  # autograd keeps every step's tables; without it, write in place
+        self.vis_feat = (self.vis_feat.index_put if graph else self.vis_feat.index_put_)((bi, si), pano[bi])
         if ob.size:
             bi, si, ki = (torch.from_numpy(x).to(dev) for x in (ob, os_, k))
-            self.obs_sum = self.obs_sum.index_put((bi, si), cands[bi, ki], accumulate=True)
+            put = self.obs_sum.index_put if graph else self.obs_sum.index_put_
+            self.obs_sum = put((bi, si), cands[bi, ki], accumulate=True)
 
     def features(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``V [B, N, H]`` and the slot mask ``[B, N]`` (N = slots of the largest episode)."""
