@@ -371,7 +371,7 @@ def test_fused_encoders_kept_weight_copy_follows_the_weight() -> None:
 def test_fast_tanh_equals_torch_tanh_values_and_gradients(size: int) -> None:
     """Below and above the sizes where NumPy's kernel takes over, with and without autograd; float64 passes
     through to ``torch.tanh``."""
-    from soonav.agents.activations import tanh
+    from soonav.agents.fast_ops import tanh
 
     torch.manual_seed(0)
     x = (torch.randn(size) * 3).requires_grad_()
@@ -425,3 +425,26 @@ def test_greedy_graph_memory_written_in_place_equals_the_autograd_one() -> None:
         with torch.no_grad():
             plain.update(np.ones(b, dtype=bool), here, cand, own[t].detach(), cands[t])
         assert torch.allclose(graph.features()[0], plain.features()[0], atol=TOL)
+
+
+def test_dropout_masks_keep_one_minus_p_scaled_and_follow_torchs_seed() -> None:
+    from soonav.agents.fast_ops import Dropout, dropout_mask
+
+    for shape in ((200, 300), (4, 5)):  # NumPy's generator, bernoulli_ (small)
+        torch.manual_seed(7)
+        m = dropout_mask(shape, 0.25)
+        assert m.dtype == torch.float32 and m.shape == shape
+        assert set(torch.unique(m).tolist()) <= {0.0, float(torch.tensor(1 / 0.75))}
+        torch.manual_seed(7)
+        assert torch.equal(dropout_mask(shape, 0.25), m) and not torch.equal(dropout_mask(shape, 0.25), m)
+    torch.manual_seed(7)
+    m = dropout_mask((200, 300), 0.25)
+    assert abs(float((m > 0).float().mean()) - 0.75) < 0.01 and abs(float(m.mean()) - 1.0) < 0.02
+    drop, x = Dropout(0.5), torch.randn(40, 50, requires_grad=True)
+    y = drop(x)
+    kept = y != 0
+    assert torch.allclose(y[kept], 2 * x[kept]) and 0.4 < float(kept.float().mean()) < 0.6
+    (grad,) = torch.autograd.grad(y.sum(), x)
+    assert torch.equal(grad, kept.float() * 2)
+    drop.eval()
+    assert torch.equal(drop(x), x)

@@ -23,6 +23,7 @@ from soonav.agents.encoders import (
     fused_encode,
     word_grounding,
 )
+from soonav.agents.fast_ops import dropout_mask
 from soonav.agents.losses import IGNORE, a2c_loss, imitation_loss, stop_recognition_loss
 from soonav.agents.text import Vocab, glove_matrix, instruction_text
 from soonav.agents.travel_cost import charged_choice
@@ -500,7 +501,7 @@ class LearnedAgent(Agent):
         if not self.training or p <= 0:
             return x
         shape = x.shape if rows is None else (len(self.episodes), *x.shape[1:])
-        mask = x.new_empty(shape).bernoulli_(1.0 - p).div_(1.0 - p)
+        mask = dropout_mask(shape, p, x.device)
         if self.trace is not None:
             self.trace.masks.setdefault(name, []).append(mask)
         return x * (mask if rows is None else mask[torch.from_numpy(rows).to(mask.device)])
@@ -514,7 +515,7 @@ class LearnedAgent(Agent):
         assert self.trace is not None
         masks = self.trace.masks.get(name)
         if not masks:
-            return torch.empty_like(like).bernoulli_(1.0 - p).div_(1.0 - p)
+            return dropout_mask(like.shape, p, like.device)
         out = like.new_ones(like.shape)
         for t, m in enumerate(masks):
             out[(t, *(slice(0, n) for n in m.shape))] = m

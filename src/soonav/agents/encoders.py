@@ -9,7 +9,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from soonav.agents.activations import tanh
+from soonav.agents.fast_ops import Dropout, Tanh, tanh
 from soonav.agents.text import Vocab, tokenize
 from soonav.scenes import geometry
 
@@ -62,7 +62,7 @@ class LanguageEncoder(nn.Module):
                 self.embedding.weight.copy_(torch.from_numpy(glove))
         self.lstm = nn.LSTM(embed, hidden // 2, batch_first=True, bidirectional=True)
         self.summary = nn.Linear(hidden, hidden)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Encode padded token ids ``[B, L]`` (0 = padding)."""
@@ -97,7 +97,7 @@ class ViewEncoder(nn.Module):
 
     def __init__(self, feature_dim: int, hidden: int, dropout: float):
         super().__init__()
-        self.proj = nn.Sequential(nn.Linear(feature_dim, hidden), nn.Tanh(), nn.Dropout(dropout))
+        self.proj = nn.Sequential(nn.Linear(feature_dim, hidden), Tanh(), Dropout(dropout))
         self.attn = Attention(hidden, hidden)
 
     def project(self, views: torch.Tensor) -> torch.Tensor:
@@ -182,7 +182,7 @@ class CandidateEncoder(nn.Module):
 
     def __init__(self, in_dim: int, hidden: int, dropout: float):
         super().__init__()
-        self.proj = nn.Sequential(nn.Linear(in_dim, hidden), nn.Tanh(), nn.Dropout(dropout))
+        self.proj = nn.Sequential(nn.Linear(in_dim, hidden), Tanh(), Dropout(dropout))
 
     def forward(self, candidates: torch.Tensor) -> torch.Tensor:
         """``[B, K, D + A] -> [B, K, H]``."""

@@ -30,9 +30,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from soonav.agents.activations import tanh
 from soonav.agents.base import ActedRows, LearnedAgent, StepOutput, Trace, scatter_rows, stack_padded, trace_active
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
+from soonav.agents.fast_ops import tanh
 from soonav.agents.graph_planner import (
     GCN,
     GraphMemory,

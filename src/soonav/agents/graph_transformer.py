@@ -35,6 +35,7 @@ from torch.nn import functional as F
 
 from soonav.agents.base import LearnedAgent, StepOutput, scatter_rows
 from soonav.agents.encoders import CandidateEncoder, WordGrounding
+from soonav.agents.fast_ops import Dropout
 from soonav.agents.gbe import candidate_positions
 from soonav.agents.graph_planner import GraphMemory
 from soonav.agents.language import DIM, PretrainedText
@@ -145,7 +146,7 @@ class CrossLayer(nn.Module):
         self.cross = Attention(hidden, heads)
         self.ffn = nn.Sequential(nn.Linear(hidden, 2 * hidden), nn.GELU(), nn.Linear(2 * hidden, hidden))
         self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(3))
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(
         self, x: torch.Tensor, bias: torch.Tensor | None, keys: torch.Tensor | None,

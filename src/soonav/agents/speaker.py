@@ -24,6 +24,7 @@ from torch import nn
 
 from soonav.agents.base import Agent, StepOutput, target_centres
 from soonav.agents.encoders import Attention, WordGrounding, masked_softmax
+from soonav.agents.fast_ops import Dropout, Tanh, tanh
 from soonav.agents.text import Vocab, instruction_text
 from soonav.config import AgentConfig, ConfigError
 from soonav.datasets.episode import Episode
@@ -110,7 +111,7 @@ class InstructionDecoder(nn.Module):
         self.attn = Attention(hidden, hidden)
         self.fuse = nn.Linear(2 * hidden, hidden)
         self.out = nn.Linear(hidden, vocab_size)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def _logits(self, h: torch.Tensor, memory: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """``h [B, L, H]`` -> word logits ``[B, L, V]`` (Luong attention over the memory)."""
@@ -119,7 +120,7 @@ class InstructionDecoder(nn.Module):
         mem = memory.repeat_interleave(length, 0)
         weights = masked_softmax(self.attn.scores(flat, mem), mask.repeat_interleave(length, 0))
         ctx = torch.bmm(weights.unsqueeze(1), mem).squeeze(1)
-        fused = self.drop(torch.tanh(self.fuse(torch.cat([flat, ctx], 1))))
+        fused = self.drop(tanh(self.fuse(torch.cat([flat, ctx], 1))))
         return self.out(fused).view(b, length, -1)
 
     def log_probs(
@@ -161,13 +162,13 @@ class SpeakerModel(nn.Module):
 
     def __init__(self, vocab_size: int, feature_dim: int, action_dim: int, embed: int, hidden: int, dropout: float):
         super().__init__()
-        self.view = nn.Sequential(nn.Linear(feature_dim, hidden), nn.Tanh())
-        self.action = nn.Sequential(nn.Linear(action_dim, hidden), nn.Tanh())
-        self.object = nn.Sequential(nn.Linear(feature_dim, hidden), nn.Tanh())
+        self.view = nn.Sequential(nn.Linear(feature_dim, hidden), Tanh())
+        self.action = nn.Sequential(nn.Linear(action_dim, hidden), Tanh())
+        self.object = nn.Sequential(nn.Linear(feature_dim, hidden), Tanh())
         self.attn = Attention(hidden, hidden)
         self.cell = nn.LSTMCell(2 * hidden, hidden)
         self.decoder = InstructionDecoder(vocab_size, embed, hidden, dropout)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def encode(self, path: PathBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Memory ``[B, T + 1, H]`` (every step, then the object view), its mask and the final state ``[B, H]``.
