@@ -271,6 +271,9 @@ def test_local_gcn_read_out_on_sparse_graphs_equals_the_dense_form(layers: int) 
     table = torch.cat([torch.zeros(1, 8), x.reshape(-1, 8)])
     nodes = NodeFeatures(table, 1 + torch.arange(4 * n).view(4, n))
     assert torch.allclose(gcn.local_mean(nodes, adj, local, mask), dense, atol=TOL)
+    wide = gcn.double()  # float64 models: the links' weights follow the features' dtype
+    assert torch.allclose(wide.local_mean(x.double(), adj.double(), local, mask), dense.double(), atol=TOL)
+    gcn.float()
     used = torch.tensor([True, False, True, True])[:, None]  # graph 1's output is not used: anything goes
     out = gcn.local_mean(x, adj, local, mask & used)
     assert torch.allclose(out[used[:, 0]], dense[used[:, 0]], atol=TOL) and torch.isfinite(out).all()

@@ -102,10 +102,11 @@ class GCN(nn.Module):
         hops = read_out_hops(a, _numpy(local), None if rows is None else _numpy(rows), len(self.layers))
         x = nodes.table.index_select(0, nodes.index[tensor(hops.inputs[0]), tensor(hops.inputs[1])])  # [M, H]
         for layer, (source, weight, offsets, own) in zip(self.layers, hops.layers):
-            summed = F.embedding_bag(tensor(source), x, tensor(offsets), mode="sum", per_sample_weights=tensor(weight))
+            weights = tensor(weight).to(x.dtype)
+            summed = F.embedding_bag(tensor(source), x, tensor(offsets), mode="sum", per_sample_weights=weights)
             x = x.index_select(0, tensor(own)) + torch.relu(layer(summed))  # (A x) W + b at the wanted nodes
         total = x.new_zeros(len(a), x.shape[1]).index_add_(0, tensor(hops.graph), x)
-        return total / tensor(np.maximum(np.bincount(hops.graph, minlength=len(a)), 1).astype(np.float32))[:, None]
+        return total / tensor(np.maximum(np.bincount(hops.graph, minlength=len(a)), 1)).to(x.dtype)[:, None]
 
 
 def _numpy(values: torch.Tensor | np.ndarray) -> np.ndarray:
