@@ -323,7 +323,8 @@ def test_fused_encoder_equals_the_dense_layers(dense_views: bool, monkeypatch) -
     dense layers, padded candidates and views without any nonzero included."""
     from soonav.agents import encoders
 
-    monkeypatch.setattr(encoders, "DENSE_ABOVE", 0.0 if dense_views else 1.0)
+    for limit in ("DENSE_ABOVE", "DENSE_ABOVE_NO_GRAD"):
+        monkeypatch.setattr(encoders, limit, 0.0 if dense_views else 1.0)
     torch.manual_seed(0)
     rows, d, h, angle = 10, 6, 5, 8
     views, cands = torch.nn.Linear(d, h), torch.nn.Linear(d + angle, h)
@@ -336,6 +337,9 @@ def test_fused_encoder_equals_the_dense_layers(dense_views: bool, monkeypatch) -
     picked = torch.cat([x, torch.zeros(1, d)])[torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows))]
     tiled = torch.from_numpy(angle4).repeat(1, angle // 4)
     assert torch.allclose(cand, torch.tanh(cands(torch.cat([picked, tiled], 1))), atol=TOL)
+    with torch.no_grad():  # a rollout's steps: the other limit
+        again = encoders.fused_encode(views, cands, encoders.sparse_rows(x.numpy()), rows, cand_rows, angle4)
+    assert torch.allclose(again[0], view, atol=TOL) and torch.allclose(again[1], cand, atol=TOL)
 
 
 def test_fused_encoders_kept_weight_copy_follows_the_weight() -> None:
@@ -370,24 +374,38 @@ def test_fused_encoders_kept_weight_copy_follows_the_weight() -> None:
     assert "_bag_weight" not in "".join(cands.state_dict())
 
 
-@pytest.mark.parametrize("size", [100, 3000, 40000])
-def test_fast_tanh_equals_torch_tanh_values_and_gradients(size: int) -> None:
-    """Below and above the sizes where NumPy's kernel takes over, with and without autograd; float64 passes
-    through to ``torch.tanh``."""
+@pytest.mark.parametrize("kernel", ["numpy", "sigmoid"])
+@pytest.mark.parametrize("size", [100, 3000, 10000, 50000])
+def test_fast_tanh_equals_torch_tanh_values_and_gradients(size: int, kernel: str, monkeypatch) -> None:
+    """Both kernels (whichever this CPU would pick), below and above the sizes where they take over, with and
+    without autograd; float64 passes through to ``torch.tanh``."""
+    from soonav.agents import fast_ops
     from soonav.agents.fast_ops import tanh
 
+    monkeypatch.setattr(fast_ops, "KERNEL", kernel)
     torch.manual_seed(0)
     x = (torch.randn(size) * 3).requires_grad_()
     y, ref = tanh(x), torch.tanh(x)
     assert torch.allclose(y, ref, atol=1e-6) and y.requires_grad
     g = torch.randn(size)
-    assert torch.allclose(torch.autograd.grad(y, x, g)[0], torch.autograd.grad(ref, x, g)[0], atol=1e-6)
+    # the gradient g (1 - y^2) carries y's rounding (sigmoid form: 2e-7) times 2 |y g|
+    assert torch.allclose(torch.autograd.grad(y, x, g)[0], torch.autograd.grad(ref, x, g)[0], atol=5e-6)
     with torch.no_grad():
         assert torch.allclose(tanh(x), ref, atol=1e-6)
     wide = torch.randn(size, dtype=torch.float64)
     assert torch.equal(tanh(wide), torch.tanh(wide))
     strided = torch.randn(2, size)[:, ::2].T  # not contiguous
     assert torch.allclose(tanh(strided), torch.tanh(strided), atol=1e-6)
+
+
+def test_fast_tanh_kernel_follows_the_cpu() -> None:
+    """NumPy's kernel only where NumPy dispatches AVX-512 (elsewhere it is as slow as torch's)."""
+    from numpy._core._multiarray_umath import __cpu_features__ as features
+
+    from soonav.agents import fast_ops
+
+    avx512 = bool(features.get("AVX512_SKX") or features.get("AVX512F"))
+    assert fast_ops.KERNEL == ("numpy" if avx512 else "sigmoid")
 
 
 def test_acted_rows_read_the_stops_of_the_acted_pairs_only() -> None:
@@ -451,3 +469,74 @@ def test_dropout_masks_keep_one_minus_p_scaled_and_follow_torchs_seed() -> None:
     assert torch.equal(grad, kept.float() * 2)
     drop.eval()
     assert torch.equal(drop(x), x)
+
+
+@pytest.mark.parametrize("dense_product", [False, True])
+def test_speakers_sparse_panoramas_equal_the_dense_encoding(setup, dense_product: bool, monkeypatch) -> None:
+    """The speaker reads a walk's panoramas as their nonzeros: the same panoramas as the environment's along
+    the path (zeros after an episode ended) and the same memory, state and gradients as the dense layers over
+    ``squash`` of the dense panoramas."""
+    from soonav.agents import encoders
+    from soonav.agents.speaker import SpeakerModel, reference_inputs, squash, walk
+
+    for limit in ("DENSE_ABOVE", "DENSE_ABOVE_NO_GRAD"):
+        monkeypatch.setattr(encoders, limit, 0.0 if dense_product else 1.0)
+    features, env, episodes, vocab = setup
+    batch = episodes[:6]
+    paths, directions, valid = reference_inputs(batch)
+    path = walk(env, batch, paths, directions, valid, torch.device("cpu"))
+    dense = path.dense_pano()
+    assert torch.equal(dense[0], torch.from_numpy(env.reset(batch).pano))
+    lengths = np.array([len(p) for p in paths])
+    assert path.mask.sum(0).tolist() == lengths.tolist()
+    assert not dense[~path.mask].any() and dense[path.mask].any()
+    torch.manual_seed(0)
+    model = SpeakerModel(len(vocab), features.dim, features.dim + env.config.angle_dim, 16, 24, 0.0)
+    memory, mask, init = model.encode(path)
+
+    def dense_encode(p):
+        d = p.target.shape[1]
+        views = model.view(squash(dense))
+        action = torch.cat([squash(p.action[..., :d]), p.action[..., d:]], 2)
+        acts = model.action(action)
+        h = views.new_zeros(p.mask.shape[1], views.shape[3])
+        c = torch.zeros_like(h)
+        states = []
+        for view, act, m in zip(views.unbind(0), acts.unbind(0), p.mask[..., None].unbind(0)):
+            h2, c2 = model.cell(torch.cat([model.attn(h, view)[0], act], 1), (h, c))
+            h, c = torch.where(m, h2, h), torch.where(m, c2, c)
+            states.append(h2)
+        obj = model.object(squash(p.target))
+        return torch.cat([torch.stack(states, 1), obj.unsqueeze(1)], 1), h + obj
+
+    want_memory, want_init = dense_encode(path)
+    assert mask.shape == want_memory.shape[:2] and mask[:, -1].all()
+    assert torch.allclose(memory, want_memory, atol=TOL) and torch.allclose(init, want_init, atol=TOL)
+    got = torch.autograd.grad(memory.sum() + init.sum(), model.view[0].weight)[0]
+    want = torch.autograd.grad(want_memory.sum() + want_init.sum(), model.view[0].weight)[0]
+    assert torch.allclose(got, want, atol=TOL) and got.abs().sum() > 0
+
+
+def test_speaker_decoders_attention_over_all_words_equals_the_per_word_one() -> None:
+    """Every word's attention over its path's memory in two products equals each word's query against the memory
+    repeated per word (the form before), values and gradients."""
+    from soonav.agents.encoders import masked_softmax
+    from soonav.agents.speaker import InstructionDecoder
+
+    torch.manual_seed(0)
+    b, length, m, hid = 3, 7, 5, 8
+    dec = InstructionDecoder(20, 6, hid, 0.0)
+    h = torch.randn(b, length, hid, requires_grad=True)
+    memory = torch.randn(b, m, hid, requires_grad=True)
+    mask = torch.rand(b, m) < 0.7
+    mask[:, -1] = True
+    got = dec._logits(h, memory, mask)
+    flat = h.reshape(b * length, hid)
+    mem = memory.repeat_interleave(length, 0)
+    weights = masked_softmax(dec.attn.scores(flat, mem), mask.repeat_interleave(length, 0))
+    ctx = torch.bmm(weights.unsqueeze(1), mem).squeeze(1)
+    want = dec.out(torch.tanh(dec.fuse(torch.cat([flat, ctx], 1)))).view(b, length, -1)
+    assert torch.allclose(got, want, atol=TOL)
+    g = torch.randn_like(want)
+    for x, y in zip(torch.autograd.grad(got, (h, memory), g), torch.autograd.grad(want, (h, memory), g)):
+        assert torch.allclose(x, y, atol=TOL)

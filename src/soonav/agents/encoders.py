@@ -195,8 +195,11 @@ def sparse_rows(features: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return row, col, features[row, col]
 
 
-#: Fraction of nonzero view features above which a dense matmul beats the bag (measured on one core).
+#: Fraction of nonzero view features above which a dense matmul beats the bag, with gradients (measured on one
+#: core; the bag's backward writes a dense weight gradient row by row) and without (a rollout's steps: the bag's
+#: forward alone, faster than the dense product up to 30% nonzeros on an AVX2 core, [576, 132] x 128).
 DENSE_ABOVE = 0.03
+DENSE_ABOVE_NO_GRAD = 0.25
 
 
 def bag_weight(layer: nn.Linear, stop: int) -> torch.Tensor:
@@ -211,6 +214,31 @@ def bag_weight(layer: nn.Linear, stop: int) -> torch.Tensor:
         held = (key, weight.detach()[:, :stop].t().contiguous())
         layer._bag_weight = held  # a plain attribute: not a buffer, not in the state dict
     return held[1]
+
+
+def sparse_product(
+    layer: nn.Linear,
+    d: int,
+    row: np.ndarray,
+    index: torch.Tensor,
+    weights: torch.Tensor,
+    offsets: torch.Tensor,
+    rows: int,
+) -> torch.Tensor:
+    """``x @ layer.weight[:, :d].t()`` (no bias) of ``rows`` feature rows given by their nonzeros (``row``
+    ascending, channels ``index``, values ``weights``; ``offsets`` each row's first nonzero): an ``EmbeddingBag``
+    with per-sample weights, or one dense product when the nonzeros are more than :data:`DENSE_ABOVE` of the
+    entries (:data:`DENSE_ABOVE_NO_GRAD` outside autograd). ``[rows, H]``."""
+    weight = layer.weight
+    dense_above = DENSE_ABOVE if torch.is_grad_enabled() and weight.requires_grad else DENSE_ABOVE_NO_GRAD
+    if len(weights) > dense_above * rows * d:
+        dense = torch.zeros(rows, d, device=weight.device, dtype=weight.dtype)
+        dense[torch.from_numpy(row).to(weight.device), index] = weights.to(weight.dtype)
+        return dense @ weight[:, :d].t()
+    # contiguous weight: the fast bag kernel
+    return F.embedding_bag(
+        index, bag_weight(layer, d), offsets, mode="sum", per_sample_weights=weights.to(weight.dtype)
+    )
 
 
 def fused_encode(
@@ -228,9 +256,8 @@ def fused_encode(
     ``tanh(W_c [x, g(x), angle] + b)`` of the candidates, from the features' nonzeros only.
 
     Same function as the dense layers (:class:`ViewEncoder`, :class:`CandidateEncoder` over
-    :meth:`LearnedAgent.visual`'s tensors), dropout aside. The views' product is an ``EmbeddingBag``
-    with per-sample weights over the nonzeros, or one dense matmul when they are more than
-    :data:`DENSE_ABOVE` of the entries (faster then); candidates multiply only their own rows
+    :meth:`LearnedAgent.visual`'s tensors), dropout aside. The views' product is :func:`sparse_product` (a bag
+    over the nonzeros, or one dense matmul where that is faster); candidates multiply only their own rows
     (``cand_rows`` into the views, -1 padding), and their tiled angle encoding folds to the
     four values ``angle4 [C, 4]``. ``grounding`` (with ``relevance [B, D]`` and each row's
     batch entry) adds the word-grounded channels. Returns ``[rows, H]`` and ``[C, H]`` before dropout.
@@ -244,12 +271,7 @@ def fused_encode(
     offsets = torch.from_numpy(starts).to(device)
     index = torch.from_numpy(col).to(device)
     weights = torch.from_numpy(val).to(device)
-    if len(val) > DENSE_ABOVE * rows * d:
-        dense = torch.zeros(rows, d, device=device)
-        dense[torch.from_numpy(row).to(device), index] = weights
-        view_pre = dense @ wv[:, :d].t()
-    else:  # contiguous weight: the fast bag kernel
-        view_pre = F.embedding_bag(index, bag_weight(views, d), offsets, mode="sum", per_sample_weights=weights)
+    view_pre = sparse_product(views, d, row, index, weights, offsets, rows)
     # each candidate's bag: its view row's nonzeros (none for padding: a zero row)
     lens = np.where(cand_rows >= 0, np.bincount(row, minlength=rows)[np.maximum(cand_rows, 0)], 0)
     cand_offsets = np.cumsum(lens) - lens

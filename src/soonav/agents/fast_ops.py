@@ -1,10 +1,13 @@
 """Faster drop-ins for two PyTorch CPU kernels the agents run at every step: ``tanh`` and dropout masks.
 
-PyTorch's CPU ``tanh`` kernel runs at about 4 ns an element here (one core; 244 us for a replay-sized
-``[576, 128]`` tensor), NumPy's vectorised float32 ``tanh`` at under 1 ns (49 us), to within 6e-8 of it.
-``tanh`` computes the values with NumPy and the gradient as ``torch.tanh``'s (``grad (1 - y^2)``), above
-sizes where the copy and an autograd function cost less than they save (measured: 2,048 elements
-without gradients, 16,384 with); elsewhere, and on other devices or dtypes, it is ``torch.tanh``.
+PyTorch's CPU ``tanh`` kernel runs at about 4 ns an element on one core (244-285 us for a replay-sized
+``[576, 128]`` tensor, on an AVX-512 and an AVX2-only machine). NumPy's vectorised float32 ``tanh`` runs at
+under 1 ns (49 us) where the CPU has AVX-512 (NumPy's SVML kernel), to within 6e-8 of it, but at torch's speed
+where it has not (279 us); there ``2 sigmoid(2 x) - 1`` (torch's ``sigmoid`` kernel is fast everywhere) takes
+121 us, to within 2e-7. ``tanh`` computes the values by whichever of the two this CPU runs fast
+(:data:`KERNEL`) and the gradient as ``torch.tanh``'s (``grad (1 - y^2)``), above sizes where the copy and an
+autograd function cost less than they save (:data:`FAST_FROM`);
+elsewhere, and on other devices or dtypes, it is ``torch.tanh``.
 
 Dropout masks from ``bernoulli_`` (or ``torch.rand``) cost 8-10 ns an element on one core, from NumPy's
 PCG64 generator about 2 ns: :func:`dropout_mask` draws them there, seeded from torch's default generator
@@ -19,12 +22,29 @@ import numpy as np
 import torch
 from torch import nn
 
-#: Elements from which NumPy's kernel wins: without autograd, and with it (the function's own overhead).
-NUMPY_FROM = 2048
-NUMPY_FROM_WITH_GRAD = 16384
+#: Elements from which :data:`KERNEL` wins over ``torch.tanh``: without autograd, and with it (the function's
+#: own overhead), per kernel (measured on one core: the sigmoid form's three kernels cost more at small sizes).
+FAST_FROM = {"numpy": 2048, "sigmoid": 8192}
+FAST_FROM_WITH_GRAD = {"numpy": 16384, "sigmoid": 40000}
+
+
+def _has_avx512() -> bool:
+    """Whether NumPy's build dispatches AVX-512 kernels on this CPU (its fast float32 ``tanh``)."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:  # a NumPy without the private table: assume no
+        return False
+    return bool(features.get("AVX512_SKX") or features.get("AVX512F"))
+
+
+#: How :func:`tanh` computes large CPU float32 values: ``"numpy"`` (NumPy's kernel, fast with AVX-512) or
+#: ``"sigmoid"`` (``2 sigmoid(2 x) - 1`` with torch's kernels).
+KERNEL = "numpy" if _has_avx512() else "sigmoid"
 
 
 def _numpy_tanh(x: torch.Tensor) -> torch.Tensor:
+    if KERNEL == "sigmoid":
+        return torch.sigmoid(x.detach() * 2.0).mul_(2.0).sub_(1.0)
     out = torch.empty(x.shape, dtype=x.dtype)
     np.tanh(x.detach().contiguous().numpy(), out=out.numpy())
     return out
@@ -48,7 +68,7 @@ def tanh(x: torch.Tensor) -> torch.Tensor:
     if x.device.type != "cpu" or x.dtype != torch.float32:
         return torch.tanh(x)
     graph = torch.is_grad_enabled() and x.requires_grad
-    if x.numel() < (NUMPY_FROM_WITH_GRAD if graph else NUMPY_FROM):
+    if x.numel() < (FAST_FROM_WITH_GRAD if graph else FAST_FROM)[KERNEL]:
         return torch.tanh(x)
     return _Tanh.apply(x) if graph else _numpy_tanh(x)
 

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from soonav.agents.base import Agent, StepOutput, target_centres
-from soonav.agents.encoders import Attention, WordGrounding, masked_softmax
+from soonav.agents.encoders import Attention, WordGrounding, sparse_product
 from soonav.agents.fast_ops import Dropout, Tanh, tanh
 from soonav.agents.text import Vocab, instruction_text
 from soonav.config import AgentConfig, ConfigError
@@ -35,12 +35,23 @@ from soonav.scenes import geometry
 
 @dataclass
 class PathBatch:
-    """What a speaker reads of a batch of paths (``T`` steps, ``B`` paths)."""
+    """What a speaker reads of a batch of paths (``T`` steps, ``B`` paths).
 
-    pano: torch.Tensor  # [T, B, 36, D] view features at each viewpoint of the path
+    The panoramas are kept as their nonzeros (view features are sparse: a few objects a view), over rows
+    ``(t B + b) 36 + view`` of ``[T B 36, D]``; the steps an episode is not on have none (a zero panorama)."""
+
+    pano: tuple[np.ndarray, np.ndarray, np.ndarray]  # (row, channel, value) nonzeros of [T B 36, D], rows ascending
     action: torch.Tensor  # [T, B, D + A] the candidate taken from it (zeros at the end)
     mask: torch.Tensor  # [T, B] bool: the step is on the path
     target: torch.Tensor  # [B, D] the view the object is in at the path's end (zeros: unknown)
+
+    def dense_pano(self) -> torch.Tensor:
+        """The panoramas ``[T, B, 36, D]`` as one dense tensor."""
+        t_n, b_n = self.mask.shape
+        out = np.zeros((t_n * b_n * 36, self.target.shape[1]), dtype=np.float32)
+        row, col, val = self.pano
+        out[row, col] = val
+        return torch.from_numpy(out).view(t_n, b_n, 36, -1).to(self.target.device)
 
 
 def trajectory_directions(trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
@@ -62,14 +73,13 @@ def walk(
     obs = env.reset(episodes)
     b_n = len(episodes)
     nodes = [[env.graph(b).index[v] for v in p] for b, p in enumerate(paths)]
-    panos, actions, masks = [], [], []
+    rows, cols, vals, actions, masks = [], [], [], [], []
     target: np.ndarray | None = None
     t = 0
     while not obs.done.all():
         active = ~obs.done
-        pano = obs.pano
         if target is None:
-            target = np.zeros((b_n, pano.shape[2]), dtype=np.float32)
+            target = np.zeros((b_n, obs.pano_table.dim), dtype=np.float32)
         act = np.zeros((b_n, obs.cand_feature.shape[2]), dtype=np.float32)
         move = np.full(b_n, STOP, dtype=np.int64)
         for b in np.flatnonzero(active):
@@ -80,8 +90,12 @@ def walk(
                     act[b] = obs.cand_feature[b, hit[0]]
             elif valid[b]:
                 view = int(geometry.view_index(directions[b, 0], directions[b, 1]))
-                target[b] = pano[b, view]
-        panos.append(np.where(active[:, None, None], pano, 0.0).astype(np.float32))
+                target[b] = obs.pano_table.view_rows(np.array([obs.pano_rows[b] * 36 + view]))[0]
+        row, col, val = obs.pano_table.nonzeros(obs.pano_rows)
+        keep = active[row // 36]  # the ended episodes' panoramas are zeros
+        rows.append(row[keep] + t * b_n * 36)
+        cols.append(col[keep])
+        vals.append(val[keep])
         actions.append(act)
         masks.append(active.copy())
         obs = env.step(move)[0]
@@ -92,7 +106,8 @@ def walk(
     def tensor(x: np.ndarray) -> torch.Tensor:
         return torch.from_numpy(np.ascontiguousarray(x)).to(device)
 
-    return PathBatch(tensor(np.stack(panos)), tensor(np.stack(actions)), tensor(np.stack(masks)), tensor(target))
+    pano = (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals).astype(np.float32, copy=False))
+    return PathBatch(pano, tensor(np.stack(actions)), tensor(np.stack(masks)), tensor(target))
 
 
 def squash(features: torch.Tensor) -> torch.Tensor:
@@ -115,13 +130,9 @@ class InstructionDecoder(nn.Module):
 
     def _logits(self, h: torch.Tensor, memory: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """``h [B, L, H]`` -> word logits ``[B, L, V]`` (Luong attention over the memory)."""
-        b, length, hid = h.shape
-        flat = h.reshape(b * length, hid)
-        mem = memory.repeat_interleave(length, 0)
-        weights = masked_softmax(self.attn.scores(flat, mem), mask.repeat_interleave(length, 0))
-        ctx = torch.bmm(weights.unsqueeze(1), mem).squeeze(1)
-        fused = self.drop(tanh(self.fuse(torch.cat([flat, ctx], 1))))
-        return self.out(fused).view(b, length, -1)
+        ctx = self.attn.many(h, memory, mask)  # [B, L, H]: every word's query over its path's memory at once
+        fused = self.drop(tanh(self.fuse(torch.cat([h, ctx], 2))))
+        return self.out(fused)
 
     def log_probs(
         self, memory: torch.Tensor, mask: torch.Tensor, init: torch.Tensor, tokens: torch.Tensor
@@ -176,10 +187,17 @@ class SpeakerModel(nn.Module):
         View features are ``log(1 + 20 x)``-compressed first (an object's box covers a few percent of a view;
         the word-grounded channels of the followers are compressed the same way)."""
         d = path.target.shape[1]
-        views = self.drop(self.view(squash(path.pano)))  # [T, B, 36, H]
+        t_n, b = path.mask.shape
+        row, col, val = path.pano
+        rows = t_n * b * 36
+        dev = path.target.device
+        values = torch.from_numpy(np.log1p(WordGrounding.GAIN * np.maximum(val, 0.0))).to(dev)  # squash, nonzeros
+        offsets = torch.from_numpy(np.searchsorted(row, np.arange(rows))).to(dev)
+        layer = self.view[0]
+        pre = sparse_product(layer, d, row, torch.from_numpy(col).to(dev), values, offsets, rows)
+        views = self.drop(tanh(pre + layer.bias).view(t_n, b, 36, -1))  # [T, B, 36, H]
         action = torch.cat([squash(path.action[..., :d]), path.action[..., d:]], 2)
         acts = self.drop(self.action(action))  # [T, B, H]
-        b = path.mask.shape[1]
         h = views.new_zeros(b, views.shape[3])
         c = torch.zeros_like(h)
         states = []
