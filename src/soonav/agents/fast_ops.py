@@ -44,7 +44,7 @@ KERNEL = "numpy" if _has_avx512() else "sigmoid"
 
 def _numpy_tanh(x: torch.Tensor) -> torch.Tensor:
     if KERNEL == "sigmoid":
-        return torch.sigmoid(x.detach() * 2.0).mul_(2.0).sub_(1.0)
+        return (x.detach() * 2.0).sigmoid_().mul_(2.0).sub_(1.0)  # one new tensor
     out = torch.empty(x.shape, dtype=x.dtype)
     np.tanh(x.detach().contiguous().numpy(), out=out.numpy())
     return out
