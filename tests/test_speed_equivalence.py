@@ -478,6 +478,7 @@ def test_speakers_sparse_panoramas_equal_the_dense_encoding(setup, dense_product
     ``squash`` of the dense panoramas."""
     from soonav.agents import encoders
     from soonav.agents.speaker import SpeakerModel, reference_inputs, squash, walk
+    from soonav.scenes import geometry
 
     for limit in ("DENSE_ABOVE", "DENSE_ABOVE_NO_GRAD"):
         monkeypatch.setattr(encoders, limit, 0.0 if dense_product else 1.0)
@@ -490,6 +491,10 @@ def test_speakers_sparse_panoramas_equal_the_dense_encoding(setup, dense_product
     lengths = np.array([len(p) for p in paths])
     assert path.mask.sum(0).tolist() == lengths.tolist()
     assert not dense[~path.mask].any() and dense[path.mask].any()
+    for b in np.flatnonzero(valid):  # the object's view: that view of the path's last panorama
+        view = int(geometry.view_index(directions[b, 0], directions[b, 1]))
+        assert torch.equal(path.target[b], dense[lengths[b] - 1, b, view])
+    assert valid.any() and not path.target[~torch.from_numpy(valid)].any()
     torch.manual_seed(0)
     model = SpeakerModel(len(vocab), features.dim, features.dim + env.config.angle_dim, 16, 24, 0.0)
     memory, mask, init = model.encode(path)
