@@ -400,12 +400,16 @@ def test_fast_tanh_equals_torch_tanh_values_and_gradients(size: int, kernel: str
 
 def test_fast_tanh_kernel_follows_the_cpu() -> None:
     """NumPy's kernel only where NumPy dispatches AVX-512 (elsewhere it is as slow as torch's)."""
-    from numpy._core._multiarray_umath import __cpu_features__ as features
+    import numpy as _np
 
     from soonav.agents import fast_ops
 
-    avx512 = bool(features.get("AVX512_SKX") or features.get("AVX512F"))
-    assert fast_ops.KERNEL == ("numpy" if avx512 else "sigmoid")
+    features = fast_ops.cpu_features()
+    if int(_np.__version__.split(".")[0]) >= 2:
+        assert "AVX2" in features or "ASIMD" in features or "VSX" in features  # the table was found
+    assert fast_ops.KERNEL == ("numpy" if fast_ops.has_avx512(features) else "sigmoid")
+    assert fast_ops.has_avx512({"AVX512F": True, "AVX2": True}) and fast_ops.has_avx512({"AVX512_SKX": True})
+    assert not fast_ops.has_avx512({"AVX2": True, "AVX512F": False}) and not fast_ops.has_avx512({})
 
 
 def test_acted_rows_read_the_stops_of_the_acted_pairs_only() -> None:

@@ -28,18 +28,26 @@ FAST_FROM = {"numpy": 2048, "sigmoid": 8192}
 FAST_FROM_WITH_GRAD = {"numpy": 16384, "sigmoid": 40000}
 
 
-def _has_avx512() -> bool:
-    """Whether NumPy's build dispatches AVX-512 kernels on this CPU (its fast float32 ``tanh``)."""
-    try:
-        from numpy._core._multiarray_umath import __cpu_features__ as features
-    except ImportError:  # a NumPy without the private table: assume no
-        return False
+def cpu_features() -> dict[str, bool]:
+    """NumPy's table of the CPU features its build dispatches on here (``{}`` where this NumPy has none)."""
+    import importlib
+
+    for module in ("numpy._core._multiarray_umath", "numpy.core._multiarray_umath"):  # NumPy 2, NumPy 1
+        try:
+            return dict(getattr(importlib.import_module(module), "__cpu_features__", {}))
+        except ImportError:
+            continue
+    return {}
+
+
+def has_avx512(features: dict[str, bool]) -> bool:
+    """Whether NumPy dispatches AVX-512 kernels (its fast float32 ``tanh``) given :func:`cpu_features`."""
     return bool(features.get("AVX512_SKX") or features.get("AVX512F"))
 
 
 #: How :func:`tanh` computes large CPU float32 values: ``"numpy"`` (NumPy's kernel, fast with AVX-512) or
 #: ``"sigmoid"`` (``2 sigmoid(2 x) - 1`` with torch's kernels).
-KERNEL = "numpy" if _has_avx512() else "sigmoid"
+KERNEL = "numpy" if has_avx512(cpu_features()) else "sigmoid"
 
 
 def _numpy_tanh(x: torch.Tensor) -> torch.Tensor:
