@@ -490,7 +490,11 @@ def test_speakers_sparse_panoramas_equal_the_dense_encoding(setup, dense_product
     batch = episodes[:6]
     paths, directions, valid = reference_inputs(batch)
     path = walk(env, batch, paths, directions, valid, torch.device("cpu"))
-    dense = path.dense_pano()
+    t_n, b_n = path.mask.shape
+    grid = np.zeros((t_n * b_n * 36, features.dim), dtype=np.float32)
+    row, col, val = path.pano
+    grid[row, col] = val
+    dense = torch.from_numpy(grid).view(t_n, b_n, 36, -1)  # the walk's panoramas [T, B, 36, D]
     assert torch.equal(dense[0], torch.from_numpy(env.reset(batch).pano))
     lengths = np.array([len(p) for p in paths])
     assert path.mask.sum(0).tolist() == lengths.tolist()

@@ -45,14 +45,6 @@ class PathBatch:
     mask: torch.Tensor  # [T, B] bool: the step is on the path
     target: torch.Tensor  # [B, D] the view the object is in at the path's end (zeros: unknown)
 
-    def dense_pano(self) -> torch.Tensor:
-        """The panoramas ``[T, B, 36, D]`` as one dense tensor."""
-        t_n, b_n = self.mask.shape
-        out = np.zeros((t_n * b_n * 36, self.target.shape[1]), dtype=np.float32)
-        row, col, val = self.pano
-        out[row, col] = val
-        return torch.from_numpy(out).view(t_n, b_n, 36, -1).to(self.target.device)
-
 
 def trajectory_directions(trajectories: list[Trajectory]) -> tuple[np.ndarray, np.ndarray]:
     """The object direction each trajectory points at, in radians ``[B, 2]`` (heading, elevation), all valid."""
@@ -191,7 +183,7 @@ class SpeakerModel(nn.Module):
         row, col, val = path.pano
         rows = t_n * b * 36
         dev = path.target.device
-        values = torch.from_numpy(np.log1p(WordGrounding.GAIN * np.maximum(val, 0.0))).to(dev)  # squash, nonzeros
+        values = squash(torch.from_numpy(val).to(dev))  # of the nonzeros only: squash(0) = 0
         offsets = torch.from_numpy(np.searchsorted(row, np.arange(rows))).to(dev)
         layer = self.view[0]
         pre = sparse_product(layer, d, row, torch.from_numpy(col).to(dev), values, offsets, rows)
