@@ -97,6 +97,9 @@ class AgentConfig:
     #: less this much per 10 m walked to it over its explored edges; STOP stays its own argmax
     #: (:mod:`soonav.agents.travel_cost`); training unchanged
     greedy_travel_cost: float = 0.0
+    #: greedy rollouts (ours, off: 0; a diagnostic of STOP's calibration): added to the STOP logit before the
+    #: greedy choice (and the STOP probability ``return_to_best_stop`` keeps); negative stops later; training unchanged
+    greedy_stop_offset: float = 0.0
 
 
 @dataclass
@@ -353,6 +356,8 @@ def validate(config: Any) -> None:
         _at_least("agent.entropy", a.entropy, 0.0)
         _at_least("agent.path_cost", a.path_cost, 0.0)
         _at_least("agent.greedy_travel_cost", a.greedy_travel_cost, 0.0)
+        if not math.isfinite(a.greedy_stop_offset):
+            raise ConfigError(f"agent.greedy_stop_offset must be a finite number, not {a.greedy_stop_offset}")
         _at_least("agent.value_weight", a.value_weight, 0.0)
         for key in ("intrinsic_weight", "critic_weight", "sil_weight"):
             _at_least(f"agent.{key}", getattr(a, key), 0.0)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from contextlib import nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -325,6 +325,7 @@ class Agent(nn.Module):
         returns = self.returns_to_best_stop if returns is None else returns
         best_stop = BestStop(len(episodes)) if mode == "greedy" and returns else None
         travel_cost = getattr(self.config, "greedy_travel_cost", 0.0)  # AgentConfig's (0 in configs without it)
+        stop_offset = getattr(self.config, "greedy_stop_offset", 0.0)  # likewise
         lean = (
             self.lean and trace is not None and mode == "teacher" and teacher is not None and hasattr(self, "lean_step")
         )
@@ -348,6 +349,8 @@ class Agent(nn.Module):
                     raise NeedsModel  # an unreachable label falls back to the model's choice
                 choice, direction = np.where(target == IGNORE, 0, target), None
             else:
+                if mode == "greedy" and stop_offset:  # the decision's logits only: the output is left as it was
+                    out = replace(out, logits=offset_stop(out.logits, stop_offset))
                 if mode == "greedy" and travel_cost:
                     choice = charged_choice(out.logits, action_nodes, env, active, travel_cost)
                 else:
@@ -411,6 +414,14 @@ class Agent(nn.Module):
         if not valid.any():
             return None
         return self.loc.loss(out.state, out.views, centres, valid), int(valid.sum())
+
+
+def offset_stop(logits: torch.Tensor, offset: float) -> torch.Tensor:
+    """``logits [B, A]`` with ``offset`` added to STOP (column 0) where STOP is allowed (a new tensor)."""
+    shifted = logits.detach().clone()
+    allowed = shifted[:, 0] > -1e8
+    shifted[:, 0] = torch.where(allowed, shifted[:, 0] + offset, shifted[:, 0])
+    return shifted
 
 
 def choose(logits: torch.Tensor, mode: str, target: np.ndarray | None) -> np.ndarray:
