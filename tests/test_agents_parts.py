@@ -231,6 +231,24 @@ def test_stop_recognition_loss_balances_the_classes_and_skips_inactive_steps() -
     assert got.item() == pytest.approx(0.5 * positives + 0.5 * negatives, rel=1e-6)
     only_negatives = stop_recognition_loss([torch.tensor([1.0])], [np.array([False])], [np.array([True])])
     assert only_negatives.item() == pytest.approx(0.5 * bce(1.0, 0), rel=1e-6)
+    natural = stop_recognition_loss(z, at_target, active, balanced=False)
+    assert natural.item() == pytest.approx((positives + 4 * negatives) / 5, rel=1e-6)  # the 5 active steps alike
+    none_active = stop_recognition_loss(z, at_target, [np.zeros(3, dtype=bool)] * 2, balanced=False)
+    assert none_active.item() == 0.0
+
+
+def test_stop_against_moves_is_the_log_odds_of_the_softmaxs_stop() -> None:
+    """Its sigmoid is the softmax's STOP probability over the allowed actions; a row without an allowed move is
+    marked, and the gradient reaches the moves' logits too."""
+    from soonav.agents.losses import stop_against_moves
+
+    logits = torch.tensor([[0.3, 1.0, -0.5, -1e9], [2.0, -1e9, -1e9, -1e9], [-1.0, 0.0, 0.0, 0.0]], requires_grad=True)
+    z, has_move = stop_against_moves(logits)
+    p_stop = torch.softmax(logits.detach(), 1)[:, 0]
+    assert torch.sigmoid(z[[0, 2]]).tolist() == pytest.approx(p_stop[[0, 2]].tolist(), rel=1e-5)
+    assert has_move.tolist() == [True, False, True]
+    z[0].backward()
+    assert logits.grad[0, 1] < 0 and logits.grad[0, 0] == pytest.approx(1.0) and logits.grad[0, 3] == 0.0
 
 
 def test_stop_scored_as_a_node_equals_that_nodes_score_plus_the_learned_offset() -> None:

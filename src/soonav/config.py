@@ -65,6 +65,10 @@ class AgentConfig:
     loc_weight: float | None = None
     aux_weight: float | None = None
     stop_weight: float | None = None  # class-balanced "on a target?" loss on the STOP logit (every step)
+    #: the stop-recognition loss's form (:func:`soonav.agents.losses.stop_recognition_loss`): ``balanced`` (the
+    #: classes weighted equally, on the STOP logit), ``natural`` (every step weighted equally: the classes' own
+    #: prior) or ``decision`` (balanced, on the log-odds of STOP against all the moves: what a greedy step decides)
+    stop_recognition: str = "balanced"
     gamma: float = 0.9
     path_cost: float = 0.0  # A2C reward minus this per metre walked (a graph jump costs its length)
     entropy: float = 0.01
@@ -277,6 +281,7 @@ def _at_least(key: str, value: float, low: float, strict: bool = False) -> None:
         raise ConfigError(f"{key} must be {'>' if strict else '>='} {low}, not {value}")
 
 
+STOP_RECOGNITION = ("balanced", "natural", "decision")
 OPTIMIZERS = ("rmsprop", "adam", "adamw", "sgd")
 LR_SCHEDULES = ("constant", "cosine", "linear")
 DEVICE = re.compile(r"^(cpu|cuda(:\d+)?|mps)$")
@@ -356,6 +361,7 @@ def validate(config: Any) -> None:
         _at_least("agent.entropy", a.entropy, 0.0)
         _at_least("agent.path_cost", a.path_cost, 0.0)
         _at_least("agent.greedy_travel_cost", a.greedy_travel_cost, 0.0)
+        _choice("agent.stop_recognition", a.stop_recognition, STOP_RECOGNITION)
         if not math.isfinite(a.greedy_stop_offset):
             raise ConfigError(f"agent.greedy_stop_offset must be a finite number, not {a.greedy_stop_offset}")
         _at_least("agent.value_weight", a.value_weight, 0.0)

@@ -24,7 +24,7 @@ from soonav.agents.encoders import (
     word_grounding,
 )
 from soonav.agents.fast_ops import dropout_mask
-from soonav.agents.losses import IGNORE, a2c_loss, imitation_loss, stop_recognition_loss
+from soonav.agents.losses import IGNORE, a2c_loss, imitation_loss, stop_against_moves, stop_recognition_loss
 from soonav.agents.text import Vocab, glove_matrix, instruction_text
 from soonav.agents.travel_cost import charged_choice
 from soonav.config import AgentConfig, ConfigError
@@ -671,12 +671,19 @@ class LearnedAgent(Agent):
             logs.update(train_tl_sample=sampled.length, train_stopped_sample=sampled.stopped)
         rollouts = {id(r): r for r in (*il, rl, ge) if r is not None}.values()
         if self.weight("stop") > 0:
-            steps = [
-                (out.logits[:, 0], d == 0.0, m) for r in rollouts for out, d, m in zip(r.outputs, r.distances, r.masks)
-            ]
+            form = getattr(cfg, "stop_recognition", "balanced")  # AgentConfig's ("balanced" in configs without it)
+            steps = []
+            for r in rollouts:
+                for out, d, m in zip(r.outputs, r.distances, r.masks):
+                    if form == "decision":
+                        z, has_move = stop_against_moves(out.logits)
+                        steps.append((z, d == 0.0, m & has_move))
+                    else:
+                        steps.append((out.logits[:, 0], d == 0.0, m))
             if steps:
                 z, y, m = zip(*steps)
-                terms["stop"] = self.weight("stop") * stop_recognition_loss(list(z), list(y), list(m))
+                loss = stop_recognition_loss(list(z), list(y), list(m), balanced=form != "natural")
+                terms["stop"] = self.weight("stop") * loss
         loc = [r.loc_loss for r in rollouts if r.loc_loss is not None]
         if loc and self.weight("loc") > 0:
             terms["loc"] = self.weight("loc") * sum(loc) / len(loc)

@@ -76,20 +76,32 @@ def a2c_loss(
 
 
 def stop_recognition_loss(
-    stop_logits: list[torch.Tensor], at_target: list[np.ndarray], active: list[np.ndarray]
+    stop_logits: list[torch.Tensor], at_target: list[np.ndarray], active: list[np.ndarray], balanced: bool = True
 ) -> torch.Tensor:
-    """Class-balanced binary cross-entropy of the STOP logit against "stands on a target viewpoint".
+    """Binary cross-entropy of the STOP logit against "stands on a target viewpoint".
 
     Every step of a rollout says whether stopping there would be right, not only the one
-    step the teacher says STOP; the positives (about 1 step in 40) and the negatives are
-    averaged apart and weighted equally. ``stop_logits [B]`` per step; 0 when a class is absent.
+    step the teacher says STOP. ``balanced``: the positives (about 1 step in 40) and the
+    negatives are averaged apart and weighted equally (0 when a class is absent); else every
+    active step weighs the same (the classes' own prior). ``stop_logits [B]`` per step.
     """
     z = torch.cat(stop_logits)
     y = torch.from_numpy(np.concatenate(at_target)).to(z.device)
     m = torch.from_numpy(np.concatenate(active)).to(z.device)
     losses = F.binary_cross_entropy_with_logits(z, y.to(z.dtype), reduction="none")
     total = z.sum() * 0.0
+    if not balanced:
+        return total + losses[m].mean() if m.any() else total
     for cls in (y & m, ~y & m):
         if cls.any():
             total = total + 0.5 * losses[cls].mean()
     return total
+
+
+def stop_against_moves(logits: torch.Tensor) -> tuple[torch.Tensor, np.ndarray]:
+    """The log-odds of STOP against every allowed move, ``z_stop - logsumexp(z_moves)`` ``[B]`` (its sigmoid is the
+    softmax's STOP probability), and which rows have a move to weigh it against ``[B]`` (logits ``[B, A]``, STOP
+    first, masked actions below -1e8)."""
+    moves = logits[:, 1:]
+    has_move = (moves.detach() > -1e8).any(1)
+    return logits[:, 0] - torch.logsumexp(moves, 1), has_move.cpu().numpy()

@@ -122,6 +122,7 @@ NEUTRAL_ADDITIONS = {
     ("agent", "target_name"): False,
     ("agent", "greedy_travel_cost"): 0.0,  # greedy decisions only (evaluation): the weights train as before
     ("agent", "greedy_stop_offset"): 0.0,  # likewise
+    ("agent", "stop_recognition"): "balanced",
 }
 
 

@@ -1,0 +1,100 @@
+"""STOP's calibration: a greedy STOP offset (`agent.greedy_stop_offset`) and the stop-recognition loss's form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from test_training_fixtures import write_tiny_benchmark
+
+from soonav.agents import make_agent
+from soonav.agents.base import offset_stop
+from soonav.agents.text import build_vocab
+from soonav.config import AgentConfig, ConfigError, FeatureConfig, RunConfig, apply_overrides
+from soonav.data import Benchmark
+from soonav.env import EnvConfig, SoonEnv
+
+
+def test_the_offset_moves_an_allowed_stop_only() -> None:
+    logits = torch.tensor([[0.5, 1.0, -1e9], [-1e9, 2.0, 0.0]])
+    shifted = offset_stop(logits, 2.0)
+    assert shifted[0].tolist() == pytest.approx([2.5, 1.0, -1e9])
+    assert shifted[1].tolist() == pytest.approx([-1e9, 2.0, 0.0])  # a finished row's STOP stays masked
+    assert logits[0, 0] == 0.5  # the input is not changed
+
+
+def test_greedy_episodes_stop_later_with_a_negative_offset_and_training_is_unchanged(tmp_path) -> None:
+    """A large negative offset never stops before the decision limit, a large positive one stops at once, zero is
+    the plain greedy run; sampled (training) rollouts are the same whatever the offset; a non-finite one is refused."""
+    bench = Benchmark.open(write_tiny_benchmark(tmp_path))
+    features = bench.features(FeatureConfig())
+    env = SoonEnv(bench.graphs, features, EnvConfig(max_steps=6))
+    episodes = bench.episodes("train")[:8]
+    torch.manual_seed(0)
+    config = AgentConfig(hidden=32, dropout=0.0)
+    agent = make_agent("gbe", config, build_vocab(episodes), features.dim, env.config.angle_dim)
+    agent.eval()
+    plain = agent.run(env, episodes)
+    config.greedy_stop_offset = 0.0
+    assert agent.run(env, episodes) == plain
+    config.greedy_stop_offset = -1e6
+    late = agent.run(env, episodes)
+    config.greedy_stop_offset = 1e6
+    early = agent.run(env, episodes)
+    assert all(len(t.path) == 1 for t in early)  # STOP at the start
+    assert all(len(t.path) > 1 for t in late)
+    assert sum(len(t.path) for t in late) > sum(len(t.path) for t in plain)
+    sampled = []
+    for offset in (0.0, -1e6):
+        config.greedy_stop_offset = offset
+        torch.manual_seed(1)
+        with torch.no_grad():
+            sampled.append(agent.rollout(env, episodes, "sample").trajectories)
+    assert sampled[0] == sampled[1]
+    with pytest.raises(ConfigError, match="agent.greedy_stop_offset must be a finite number"):
+        apply_overrides(RunConfig(), ["agent.greedy_stop_offset=nan"])
+
+
+def test_the_stop_recognition_forms_score_the_same_rollout_as_they_say(tmp_path) -> None:
+    """On one teacher-forced rollout of a GBE, ``balanced`` and ``natural`` weigh the STOP logit's cross-entropy by
+    class or by step, ``decision`` is the balanced loss on the softmax's STOP probability (its steps without a move
+    left out); the imitation term is the same under every form; an unknown form is refused naming the option."""
+    bench = Benchmark.open(write_tiny_benchmark(tmp_path))
+    features = bench.features(FeatureConfig())
+    env = SoonEnv(bench.graphs, features, EnvConfig(max_steps=6))
+    episodes = bench.episodes("train")[:8]
+    torch.manual_seed(0)
+    config = AgentConfig(hidden=32, dropout=0.0)
+    agent = make_agent("gbe", config, build_vocab(episodes), features.dim, env.config.angle_dim)
+    rollout = agent.rollout(env, episodes, "teacher", "reference")
+    logits = [o.logits.detach().double() for o in rollout.outputs]
+    steps = [(z, d == 0.0, m) for z, d, m in zip(logits, rollout.distances, rollout.masks)]
+    bce = torch.nn.functional.binary_cross_entropy
+
+    def expected(p: torch.Tensor, y: np.ndarray, keep: np.ndarray, balanced: bool) -> float:
+        losses = bce(p, torch.from_numpy(y).double(), reduction="none").numpy()
+        if not balanced:
+            return float(losses[keep].mean())
+        return 0.5 * float(losses[keep & y].mean()) + 0.5 * float(losses[keep & ~y].mean())
+
+    y = np.concatenate([s[1] for s in steps])
+    m = np.concatenate([s[2] for s in steps])
+    p_logit = torch.sigmoid(torch.cat([z[:, 0] for z, _, _ in steps]))
+    p_softmax = torch.cat([torch.softmax(z, 1)[:, 0] for z, _, _ in steps])
+    has_move = np.concatenate([(z[:, 1:] > -1e8).any(1).numpy() for z, _, _ in steps])
+    assert y[m].any() and (~y[m]).any()  # both classes (a step without a move: the unit test of stop_against_moves)
+    want = {
+        "balanced": expected(p_logit, y, m, True),
+        "natural": expected(p_logit, y, m, False),
+        "decision": expected(p_softmax, y, m & has_move, True),
+    }
+    got = {}
+    for form in want:
+        config.stop_recognition = form
+        _, logs = agent.losses(il=(rollout,))
+        got[form] = logs
+        assert logs["loss_stop"] == pytest.approx(want[form], rel=1e-4), form
+    assert len({round(v, 5) for v in want.values()}) == 3
+    assert got["natural"]["loss_il"] == got["decision"]["loss_il"] == got["balanced"]["loss_il"]
+    with pytest.raises(ConfigError, match="agent.stop_recognition must be one of balanced, natural, decision"):
+        apply_overrides(RunConfig(), ["agent.stop_recognition=softmax"])
