@@ -5,14 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from test_training_fixtures import write_tiny_benchmark
+from test_training_fixtures import sampled_under, tiny_gbe
 
-from soonav.agents import make_agent
 from soonav.agents.base import offset_stop
-from soonav.agents.text import build_vocab
-from soonav.config import AgentConfig, ConfigError, FeatureConfig, RunConfig, apply_overrides
-from soonav.data import Benchmark
-from soonav.env import EnvConfig, SoonEnv
+from soonav.config import ConfigError, RunConfig, apply_overrides
 
 
 def test_the_offset_moves_an_allowed_stop_only() -> None:
@@ -26,13 +22,7 @@ def test_the_offset_moves_an_allowed_stop_only() -> None:
 def test_greedy_episodes_stop_later_with_a_negative_offset_and_training_is_unchanged(tmp_path) -> None:
     """A large negative offset never stops before the decision limit, a large positive one stops at once, zero is
     the plain greedy run; sampled (training) rollouts are the same whatever the offset; a non-finite one is refused."""
-    bench = Benchmark.open(write_tiny_benchmark(tmp_path))
-    features = bench.features(FeatureConfig())
-    env = SoonEnv(bench.graphs, features, EnvConfig(max_steps=6))
-    episodes = bench.episodes("train")[:8]
-    torch.manual_seed(0)
-    config = AgentConfig(hidden=32, dropout=0.0)
-    agent = make_agent("gbe", config, build_vocab(episodes), features.dim, env.config.angle_dim)
+    env, episodes, config, agent = tiny_gbe(tmp_path)
     agent.eval()
     plain = agent.run(env, episodes)
     config.greedy_stop_offset = 0.0
@@ -44,12 +34,7 @@ def test_greedy_episodes_stop_later_with_a_negative_offset_and_training_is_uncha
     assert all(len(t.path) == 1 for t in early)  # STOP at the start
     assert all(len(t.path) > 1 for t in late)
     assert sum(len(t.path) for t in late) > sum(len(t.path) for t in plain)
-    sampled = []
-    for offset in (0.0, -1e6):
-        config.greedy_stop_offset = offset
-        torch.manual_seed(1)
-        with torch.no_grad():
-            sampled.append(agent.rollout(env, episodes, "sample").trajectories)
+    sampled = sampled_under(agent, env, episodes, config, "greedy_stop_offset", (0.0, -1e6))
     assert sampled[0] == sampled[1]
     with pytest.raises(ConfigError, match="agent.greedy_stop_offset must be a finite number"):
         apply_overrides(RunConfig(), ["agent.greedy_stop_offset=nan"])
@@ -59,13 +44,7 @@ def test_the_stop_recognition_forms_score_the_same_rollout_as_they_say(tmp_path)
     """On one teacher-forced rollout of a GBE, ``balanced`` and ``natural`` weigh the STOP logit's cross-entropy by
     class or by step, ``decision`` is the balanced loss on the softmax's STOP probability (its steps without a move
     left out); the imitation term is the same under every form; an unknown form is refused naming the option."""
-    bench = Benchmark.open(write_tiny_benchmark(tmp_path))
-    features = bench.features(FeatureConfig())
-    env = SoonEnv(bench.graphs, features, EnvConfig(max_steps=6))
-    episodes = bench.episodes("train")[:8]
-    torch.manual_seed(0)
-    config = AgentConfig(hidden=32, dropout=0.0)
-    agent = make_agent("gbe", config, build_vocab(episodes), features.dim, env.config.angle_dim)
+    env, episodes, config, agent = tiny_gbe(tmp_path)
     rollout = agent.rollout(env, episodes, "teacher", "reference")
     logits = [o.logits.detach().double() for o in rollout.outputs]
     steps = [(z, d == 0.0, m) for z, d, m in zip(logits, rollout.distances, rollout.masks)]

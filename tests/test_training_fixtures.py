@@ -97,6 +97,41 @@ def write_tiny_benchmark(root: Path, seed: int = 0) -> Path:
     return root
 
 
+def tiny_gbe(root: Path, n_episodes: int = 8, max_steps: int = 6):
+    """The tiny benchmark's env, its first ``n_episodes`` train episodes, an agent config (hidden 32, no dropout)
+    and an untrained GBE built on them under seed 0: ``(env, episodes, config, agent)``."""
+    import torch
+
+    from soonav.agents import make_agent
+    from soonav.agents.text import build_vocab
+    from soonav.config import AgentConfig, FeatureConfig
+    from soonav.data import Benchmark
+    from soonav.env import EnvConfig, SoonEnv
+
+    bench = Benchmark.open(write_tiny_benchmark(root))
+    features = bench.features(FeatureConfig())
+    env = SoonEnv(bench.graphs, features, EnvConfig(max_steps=max_steps))
+    episodes = bench.episodes("train")[:n_episodes]
+    torch.manual_seed(0)
+    config = AgentConfig(hidden=32, dropout=0.0)
+    agent = make_agent("gbe", config, build_vocab(episodes), features.dim, env.config.angle_dim)
+    return env, episodes, config, agent
+
+
+def sampled_under(agent, env, episodes, config, key: str, values) -> list:
+    """The sampled (training) rollouts' trajectories of ``agent`` with ``config.<key>`` set to each of ``values``
+    (seed 1 each): an evaluation-only option leaves them all the same."""
+    import torch
+
+    trajectories = []
+    for value in values:
+        setattr(config, key, value)
+        torch.manual_seed(1)
+        with torch.no_grad():
+            trajectories.append(agent.rollout(env, episodes, "sample").trajectories)
+    return trajectories
+
+
 def test_tiny_benchmark_loads(tmp_path: Path) -> None:
     from soonav.config import FeatureConfig
     from soonav.data import Benchmark

@@ -6,13 +6,10 @@ import numpy as np
 import pytest
 import torch
 from conftest import line_graph
-from test_training_fixtures import write_tiny_benchmark
+from test_training_fixtures import sampled_under, tiny_gbe
 
-from soonav.agents import make_agent
-from soonav.agents.text import build_vocab
 from soonav.agents.travel_cost import action_metres, charged_choice
-from soonav.config import AgentConfig, ConfigError, FeatureConfig, RunConfig, apply_overrides
-from soonav.data import Benchmark
+from soonav.config import ConfigError, RunConfig, apply_overrides
 from soonav.datasets.episode import Episode
 from soonav.env import EnvConfig, SoonEnv
 from soonav.features.base import ZeroFeatures
@@ -81,13 +78,7 @@ def test_greedy_rollouts_charge_the_walk_and_training_does_not(tmp_path) -> None
     """With the cost, each greedy decision of a GBE is the rule's on that step's logits and explored metres, some
     differ from the argmax, STOP decisions stay; sampled (training) rollouts are the same with or without it; a
     negative cost is refused naming the option."""
-    bench = Benchmark.open(write_tiny_benchmark(tmp_path))
-    features = bench.features(FeatureConfig())
-    env = SoonEnv(bench.graphs, features, EnvConfig(max_steps=10))
-    episodes = bench.episodes("train")[:16]
-    torch.manual_seed(0)
-    config = AgentConfig(hidden=32, dropout=0.0)
-    agent = make_agent("gbe", config, build_vocab(episodes), features.dim, env.config.angle_dim)
+    env, episodes, config, agent = tiny_gbe(tmp_path, 16, max_steps=10)
     agent.eval()
     plain = agent.run(env, episodes)
     steps: list[tuple] = []
@@ -121,12 +112,7 @@ def test_greedy_rollouts_charge_the_walk_and_training_does_not(tmp_path) -> None
                 differ += want != greedy
     assert differ > 0 and [t.path[0] for t in charged] == [t.path[0] for t in plain]
     agent.step = step
-    sampled = []
-    for cost in (0.0, 5.0):
-        config.greedy_travel_cost = cost
-        torch.manual_seed(1)
-        with torch.no_grad():
-            sampled.append(agent.rollout(env, episodes, "sample").trajectories)
+    sampled = sampled_under(agent, env, episodes, config, "greedy_travel_cost", (0.0, 5.0))
     assert sampled[0] == sampled[1]
     with pytest.raises(ConfigError, match="agent.greedy_travel_cost must be >= 0"):
         apply_overrides(RunConfig(), ["agent.greedy_travel_cost=-1"])
