@@ -138,6 +138,9 @@ class TrainConfig:
     lr_warmup: int = 0  # iterations of linear warm-up from 0 to lr before the schedule
     weight_decay: float = 0.0
     grad_clip: float = 40.0
+    #: evaluate an exponential moving average of the weights with this decay (0: off; ours, not the paper's;
+    #: :mod:`soonav.training.weight_average`): validation, selection and every checkpoint's model are the average
+    weight_average: float = 0.0
     seed: int = 0
     eval_every: int = 500
     eval_splits: tuple[str, ...] = ()  # empty: every split but train
@@ -317,6 +320,8 @@ def validate(config: Any) -> None:
         _at_least("train.lr", t.lr, 0.0, strict=True)
         _at_least("train.weight_decay", t.weight_decay, 0.0)
         _at_least("train.grad_clip", t.grad_clip, 0.0)
+        if not 0.0 <= t.weight_average < 1.0:
+            raise ConfigError(f"train.weight_average must be >= 0 and < 1 (0: off), not {t.weight_average}")
         _at_least("train.seed", t.seed, 0)
         for key in (
             "eval_every", "eval_max_episodes", "final_eval_max_episodes", "checkpoint_every", "checkpoint_minutes",

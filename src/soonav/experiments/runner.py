@@ -123,6 +123,7 @@ NEUTRAL_ADDITIONS = {
     ("agent", "greedy_travel_cost"): 0.0,  # greedy decisions only (evaluation): the weights train as before
     ("agent", "greedy_stop_offset"): 0.0,  # likewise
     ("agent", "stop_recognition"): "balanced",
+    ("train", "weight_average"): 0.0,
 }
 
 

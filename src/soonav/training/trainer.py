@@ -5,7 +5,8 @@ best and last checkpoints (exact resume), TensorBoard scalars, and a run directo
 During training only validation splits are scored; the model is selected on the selection
 split (``val_unseen_house``, ``val_unseen`` on R2R) by ``train.select_metric``. At the end
 that model, ``best``, is scored once on every split with ground truth (test included) and
-its predictions for every episode are written.
+its predictions for every episode are written. With ``train.weight_average`` the model validated, selected
+and saved is the moving average of the weights (:mod:`soonav.training.weight_average`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +34,7 @@ from soonav.training.checkpoint import load_checkpoint, restore_rng, save_checkp
 from soonav.training.interrupt import GracefulStop, StopRequested
 from soonav.training.run import run_agent
 from soonav.training.run_lock import RunLock, prepare_run_folder, sweep_temporary
+from soonav.training.weight_average import WeightAverage
 
 #: Selection splits in order of preference: the first a benchmark has selects the run's model.
 SELECTION_SPLITS = ("val_unseen_house", "val_unseen")
@@ -206,6 +209,10 @@ class Trainer:
         self.agent.to(self.dist.device)
         self.model = distributed.wrap(self.agent, self.dist)
         self.optimizer = make_optimizer([p for p in self.agent.parameters() if p.requires_grad], config)
+        #: the weights evaluated and saved as the model (``train.weight_average``; None: the model's own)
+        self.average = (
+            WeightAverage(self.agent, t.weight_average) if t.weight_average > 0 and self.optimizer is not None else None
+        )
         self.sampler = EpisodeSampler(len(self.train_episodes), self.generator)
         self.step = 0
         self.best = -math.inf
@@ -229,11 +236,17 @@ class Trainer:
     # --- state ----------------------------------------------------------------------------
     def _resume(self, path: Path) -> None:
         state = load_checkpoint(path, self.dist.device)
-        self.agent.load_state_dict(state["model"])
+        extra = state["extra"]
+        if self.average is None:
+            self.agent.load_state_dict(state["model"])
+        elif "training_weights" not in extra:
+            raise DataError("the checkpoint has no training weights beside its averaged model", file=str(path))
+        else:  # the model is the average; the weights that train are kept beside it
+            self.agent.load_state_dict(extra["training_weights"])
+            self.average.load(state["model"], extra["average_updates"])
         if self.optimizer is not None and state["optimizer"]:
             self.optimizer.load_state_dict(state["optimizer"])
         restore_rng(state["rng"], self.generator)
-        extra = state["extra"]
         self.sampler.load(extra["sampler"])
         self.step, self.best = int(state["step"]), float(extra["best"])
         self.best_step = int(extra.get("best_step", -1))
@@ -268,9 +281,22 @@ class Trainer:
             "history": json.dumps(self.history),
             "seconds": self.seconds,
         }
-        save_checkpoint(
-            self.run_dir / "checkpoints" / f"{name}.pt", self.agent, self.optimizer, self.step, self.generator, extra
-        )
+        if self.average is not None:
+            extra["training_weights"] = {k: v.detach().clone() for k, v in self.agent.state_dict().items()}
+            extra["average_updates"] = self.average.updates
+        with self.evaluated_weights():
+            save_checkpoint(
+                self.run_dir / "checkpoints" / f"{name}.pt",
+                self.agent,
+                self.optimizer,
+                self.step,
+                self.generator,
+                extra,
+            )
+
+    def evaluated_weights(self) -> AbstractContextManager:
+        """A block in which the agent holds the weights the run evaluates and saves (the average, if any)."""
+        return self.average.applied(self.agent) if self.average is not None else nullcontext()
 
     def _write_run_files(self) -> None:
         if not self.dist.main:
@@ -309,6 +335,8 @@ class Trainer:
             if t.grad_clip > 0:
                 logs["grad_norm"] = float(torch.nn.utils.clip_grad_norm_(self.agent.parameters(), t.grad_clip))
             self.optimizer.step()
+            if self.average is not None:
+                self.average.update(self.agent)
         self.step += 1
         return logs
 
@@ -336,8 +364,9 @@ class Trainer:
         return results
 
     def _evaluate_and_keep_best(self) -> dict:
-        """Score the training splits; a new best on the selection split is saved as ``best``."""
-        results = self.validate()
+        """Score the training splits (the evaluated weights); a new best on the selection split is saved as ``best``."""
+        with self.evaluated_weights():
+            results = self.validate()
         record = {"iteration": self.step, "splits": results}
         self.history.append(record)
         self._log_eval(results)
