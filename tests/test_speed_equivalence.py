@@ -279,6 +279,42 @@ def test_local_gcn_read_out_on_sparse_graphs_equals_the_dense_form(layers: int) 
     assert torch.allclose(out[used[:, 0]], dense[used[:, 0]], atol=TOL) and torch.isfinite(out).all()
 
 
+@pytest.mark.parametrize("layers", [0, 2])
+def test_joined_read_out_hops_equal_each_steps_read_out(layers: int) -> None:
+    """A replay's one read-out over every step's recorded hops (graphs renamed to rows of the acting pairs)
+    equals each step's own read-out, and the NumPy normalised adjacency the steps record equals the torch one."""
+    from soonav.agents.graph_planner import joined_hops, normalised_adjacency_np, read_out_hops
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(1)
+    gcn, n, b = GCN(8, layers), 10, 4
+    sizes = [torch.tensor([[10], [7], [1], [4]]), torch.tensor([[6], [10], [3], [2]])]
+    acting = [np.array([True, False, True, True]), np.array([True, True, False, True])]
+    steps, want = [], []
+    for size, active in zip(sizes, acting):
+        mask = torch.arange(n)[None, :] < size
+        raw = random_tree(b, n, rng) * (mask[:, None, :] & mask[:, :, None])
+        adj = normalised_adjacency_np(raw.numpy(), mask.numpy())
+        assert np.allclose(adj, normalised_adjacency(raw, mask).numpy(), atol=1e-7)
+        local = mask.numpy() & ((adj[:, 0] > 0) | (np.arange(n) == 0))
+        x = torch.randn(b, n, 8) * mask[..., None]
+        rows = mask.numpy() & active[:, None]
+        hops = read_out_hops(adj, local, rows, layers)
+        steps.append((x, hops))
+        want.append(gcn.read_out(x, hops, b)[torch.from_numpy(active)])
+        assert torch.allclose(
+            want[-1],
+            gcn.local_mean(x, torch.from_numpy(adj), torch.from_numpy(local), torch.from_numpy(rows))[
+                torch.from_numpy(active)
+            ],
+        )
+    acted = np.stack(acting)
+    row = np.cumsum(acted.reshape(-1)).reshape(acted.shape) - 1
+    x_all = torch.cat([x for x, _ in steps])[torch.from_numpy(np.flatnonzero(acted))]  # [R, N, H]
+    out = gcn.read_out(x_all, joined_hops([h for _, h in steps], list(row)), int(acted.sum()))
+    assert torch.allclose(out, torch.cat(want), atol=TOL)
+
+
 def test_replayed_node_features_equal_the_memorys_at_every_step() -> None:
     """The replay's table of running means and visits gives every step what :meth:`GraphMemory.features`
     gave then: nodes seen several times (running means), visited later (their own encoding from then on),

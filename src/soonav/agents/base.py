@@ -72,6 +72,40 @@ class Rollout:
     length: float = 0.0  # mean path length (m)
     stopped: float = 0.0  # fraction of episodes ended by STOP (not truncated)
     label_metres: list[float] = field(default_factory=list)  # shortest-path metres to each move label
+    movable: list[np.ndarray] = field(default_factory=list)  # agent had a move besides STOP at the step
+    located: int = 0  # stops on a target viewpoint (what the localisation loss reads)
+
+
+@dataclass(frozen=True)
+class LossPool:
+    """What a batch's stop-recognition and localisation terms are normalised by, counted over all its rollouts:
+    given to :meth:`LearnedAgent.losses` of some of them, the parts sum to the loss of all (the gradient taken one
+    rollout's graph at a time, :meth:`Agent.backward`)."""
+
+    at_target: int  # the stop loss's steps on a target viewpoint
+    elsewhere: int  # and elsewhere
+    located: int  # rollouts with a localisation term
+
+    @classmethod
+    def of(cls, rollouts: Sequence[Rollout], form: str) -> LossPool:
+        """The counts of ``rollouts`` (traced or replayed) for the stop loss's ``form`` (``decision``: the steps
+        with a move to weigh STOP against only)."""
+        at, elsewhere = 0, 0
+        for r in rollouts:
+            for d, m, movable in zip(r.distances, r.masks, r.movable, strict=True):
+                m = m & movable if form == "decision" else m
+                at, elsewhere = at + int((m & (d == 0.0)).sum()), elsewhere + int((m & (d != 0.0)).sum())
+        return cls(at, elsewhere, sum(1 for r in rollouts if r.located))
+
+
+@dataclass
+class Traced:
+    """A rollout run without gradients (:meth:`Agent.trace_rollout`), before its replay: the record, the
+    trace and the agent's per-batch state (instruction encodings, feature mask) the replay reads."""
+
+    rollout: Rollout
+    trace: Trace
+    state: dict
 
 
 def step_metres(env: SoonEnv, trajectories: list[Trajectory], hops: list[np.ndarray]) -> np.ndarray:
@@ -245,6 +279,13 @@ class Agent(nn.Module):
         """The training loss on a batch of episodes and scalar logs."""
         raise NotImplementedError
 
+    def backward(self, env: SoonEnv, episodes: list[Episode]) -> dict[str, float]:
+        """The gradient of :meth:`rollout_loss` accumulated into the parameters' ``.grad``; its logs. Agents may
+        take it in parts that hold fewer activations at once (the same sum)."""
+        loss, logs = self.rollout_loss(env, episodes)
+        loss.backward()
+        return logs
+
     def forward(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
         return self.rollout_loss(env, episodes)
 
@@ -273,6 +314,13 @@ class Agent(nn.Module):
         """
         if not (self.replays and mode != "greedy" and torch.is_grad_enabled()):
             return self._rollout(env, episodes, mode, teacher)
+        return self.replay_rollout(self.trace_rollout(env, episodes, mode, teacher))
+
+    #: What :meth:`replay` reads of the agent besides the trace, set by :meth:`reset` (kept in a :class:`Traced`).
+    replay_state = ("episodes",)
+
+    def trace_rollout(self, env: SoonEnv, episodes: list[Episode], mode: str, teacher: str | None = None) -> Traced:
+        """The first half of a replaying agent's :meth:`rollout`: the episodes run without gradients."""
         try:
             with torch.no_grad():
                 try:
@@ -281,10 +329,20 @@ class Agent(nn.Module):
                 except NeedsModel:
                     self.trace, self.lean = Trace(), False
                     rec = self._rollout(env, episodes, mode, teacher)
-            self._replay_into(rec)
+            return Traced(rec, self.trace, {name: getattr(self, name) for name in self.replay_state})
         finally:
             self.trace, self.lean = None, True
-        return rec
+
+    def replay_rollout(self, traced: Traced) -> Rollout:
+        """The second half: its outputs recomputed with gradients (:meth:`replay`) into its record."""
+        for name, value in traced.state.items():
+            setattr(self, name, value)
+        try:
+            self.trace = traced.trace
+            self._replay_into(traced.rollout)
+        finally:
+            self.trace = None
+        return traced.rollout
 
     def replay(
         self, trace: Trace
@@ -368,13 +426,14 @@ class Agent(nn.Module):
                 if trace is not None:
                     if stopping.any():
                         centres, valid = target_centres(obs.episodes, obs.viewpoint)
-                        trace.stops.extend(
-                            (len(trace.choices), b, centres[b]) for b in np.flatnonzero(valid & stopping)
-                        )
+                        located = np.flatnonzero(valid & stopping)
+                        trace.stops.extend((len(trace.choices), b, centres[b]) for b in located)
+                        rec.located += len(located)
                 else:
                     term = self._loc_term(out, obs, stopping)
                     if term is not None:
                         loc_losses.append(term)
+                        rec.located += term[1]
             rec.distances.append(env.distance_to_target())
             obs, reward, terminated, _, info = env.step(nodes, direction)
             hops.append(info["hops"])
@@ -382,6 +441,7 @@ class Agent(nn.Module):
                 rec.targets.append(target if target is not None else np.full(len(rows), IGNORE))
                 rec.rewards.append(reward)
                 rec.masks.append(active)
+                rec.movable.append(allowed[:, 1:].any(1))
                 if trace is not None:
                     trace.choices.append(choice)
                     continue
@@ -445,6 +505,7 @@ class LearnedAgent(Agent):
 
     replays = True
     trains = True
+    replay_state = ("episodes", "channel_mask", "ctx", "ctx_mask", "summary", "relevance")
 
     def __init__(
         self,
@@ -636,8 +697,12 @@ class LearnedAgent(Agent):
         rl: Rollout | None = None,
         ge: Rollout | None = None,
         extra: dict[str, torch.Tensor] | None = None,
+        pool: LossPool | None = None,
     ) -> tuple[torch.Tensor, dict[str, float]]:
-        """Weighted IL (mean over ``il`` rollouts), A2C (on ``rl``), GE (on ``ge``), localisation, extra terms."""
+        """Weighted IL (mean over ``il`` rollouts), A2C (on ``rl``), GE (on ``ge``), localisation, extra terms.
+
+        ``pool``: the counts the stop-recognition and localisation terms are normalised by (default: these
+        rollouts'), when these are part of a batch's rollouts (:meth:`Agent.backward` in parts)."""
         cfg = self.config
         terms: dict[str, torch.Tensor] = {}
         logs: dict[str, float] = {}
@@ -669,24 +734,26 @@ class LearnedAgent(Agent):
         sampled = ge if ge is not None else rl
         if sampled is not None:
             logs.update(train_tl_sample=sampled.length, train_stopped_sample=sampled.stopped)
-        rollouts = {id(r): r for r in (*il, rl, ge) if r is not None}.values()
+        rollouts = list({id(r): r for r in (*il, rl, ge) if r is not None}.values())
+        form = getattr(cfg, "stop_recognition", "balanced")  # AgentConfig's ("balanced" in configs without it)
+        pool = pool if pool is not None else LossPool.of(rollouts, form)
         if self.weight("stop") > 0:
-            form = getattr(cfg, "stop_recognition", "balanced")  # AgentConfig's ("balanced" in configs without it)
             steps = []
             for r in rollouts:
-                for out, d, m in zip(r.outputs, r.distances, r.masks):
+                for out, d, m, movable in zip(r.outputs, r.distances, r.masks, r.movable, strict=True):
                     if form == "decision":
-                        z, has_move = stop_against_moves(out.logits)
-                        steps.append((z, d == 0.0, m & has_move))
+                        steps.append((stop_against_moves(out.logits)[0], d == 0.0, m & movable))
                     else:
                         steps.append((out.logits[:, 0], d == 0.0, m))
             if steps:
                 z, y, m = zip(*steps)
-                loss = stop_recognition_loss(list(z), list(y), list(m), balanced=form != "natural")
+                loss = stop_recognition_loss(
+                    list(z), list(y), list(m), balanced=form != "natural", counts=(pool.at_target, pool.elsewhere)
+                )
                 terms["stop"] = self.weight("stop") * loss
         loc = [r.loc_loss for r in rollouts if r.loc_loss is not None]
         if loc and self.weight("loc") > 0:
-            terms["loc"] = self.weight("loc") * sum(loc) / len(loc)
+            terms["loc"] = self.weight("loc") * sum(loc) / pool.located
         terms.update(extra or {})
         loss = sum(terms.values()) if terms else torch.zeros((), device=self.device)
         logs.update({f"loss_{k}": float(v.detach()) for k, v in terms.items()})

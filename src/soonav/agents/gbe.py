@@ -24,20 +24,34 @@ agent has; GE supervises the agent's own sampled trajectory with the exploration
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
-from soonav.agents.base import ActedRows, LearnedAgent, StepOutput, Trace, scatter_rows, stack_padded, trace_active
+from soonav.agents.base import (
+    ActedRows,
+    LearnedAgent,
+    LossPool,
+    Rollout,
+    StepOutput,
+    Trace,
+    scatter_rows,
+    stack_padded,
+    trace_active,
+)
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
 from soonav.agents.fast_ops import tanh
 from soonav.agents.graph_planner import (
     GCN,
     GraphMemory,
     NodeFeatures,
-    normalised_adjacency,
+    joined_hops,
+    normalised_adjacency_np,
+    read_out_hops,
     replayed_nodes,
     snapshot,
 )
@@ -134,21 +148,19 @@ class GBE(LearnedAgent):
         assert self.memory is not None, "reset() first"
         mem = self.memory
         mem.update(~obs.done, obs.node, obs.cand_node, own, cands, obs.position, candidate_positions(obs))
-        n = mem.size
         snap = {
-            **snapshot(mem), "adjacency": mem.adj[:, :n, :n].copy(), "local": mem.local(), "frontier": mem.frontier(),
+            **snapshot(mem), "local": mem.local(), "frontier": mem.frontier(),
             "travel": mem.travel().astype(np.float32), "current": mem.current.copy(),
         }  # fmt: skip
+        snap.update(self.graph_record(mem, snap["local"], ~obs.done))
         if self.trace is not None:  # what the replay needs to rebuild this step's graph
             self.trace.steps[-1].update(snap)
         if own is None:
             return None
         feats, mask = mem.features()
-        adjacency = normalised_adjacency(torch.from_numpy(snap["adjacency"]).to(self.device), mask)
         dev = self.device
-        active = torch.from_numpy(~obs.done).to(dev)[:, None]  # a finished episode's graph is not computed
-        local = torch.from_numpy(snap["local"]).to(dev)
-        graph = self.gcn.local_mean(feats, adjacency, local, mask & active)
+        graph = self.graph_read_out(feats, mask, snap, ~obs.done)
+        active = torch.from_numpy(~obs.done).to(dev)[:, None]
         return Plan(
             graph=graph,
             features=feats,
@@ -157,6 +169,20 @@ class GBE(LearnedAgent):
             current=torch.from_numpy(snap["current"]).to(dev),
             slots=snap["slots"],
         )
+
+    def graph_record(self, mem: GraphMemory, local: np.ndarray, active: np.ndarray) -> dict:
+        """What a step keeps of the explored graph for its read-out and its replay: the GCN's
+        :class:`ReadOutHops` over the row-normalised ``A + I`` (``local [B, N]``, the episodes still going
+        ``active [B]``: a finished episode's graph is not computed)."""
+        n = mem.size
+        valid = mem.slot_nodes() >= 0
+        adjacency = normalised_adjacency_np(mem.adj[:, :n, :n], valid)
+        return {"hops": read_out_hops(adjacency, local, valid & active[:, None], len(self.gcn.layers))}
+
+    def graph_read_out(self, feats: torch.Tensor, mask: torch.Tensor, snap: dict, active: np.ndarray) -> torch.Tensor:
+        """The graph output ``f_g [B, H]`` of this step's node features ``feats [B, N, H]`` (slot ``mask [B, N]``)
+        and its :meth:`graph_record`."""
+        return self.gcn.read_out(feats, snap["hops"], len(feats))
 
     def lean_step(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         self.record_inputs(obs)
@@ -185,11 +211,9 @@ class GBE(LearnedAgent):
         cands = scatter_rows(cands_r, picked, t_n * b).view(t_n, b, *cands_r.shape[1:])
         feats = replayed_nodes(steps, own, cands)[picked]  # [R, N] of H: read where the GCN and scorer do
         n = feats.shape[1]
-        slots = stack_padded([s["slots"] for s in steps], -1)
-        adjacency = torch.from_numpy(stack_padded([s["adjacency"] for s in steps])).to(dev).view(t_n * b, n, n)
-        valid = torch.from_numpy(slots >= 0).to(dev).view(t_n * b, n)[picked]
-        local = torch.from_numpy(stack_padded([s["local"] for s in steps])).to(dev).view(t_n * b, n)[picked]
-        graph_r = self.gcn.local_mean(feats, normalised_adjacency(adjacency[picked], valid), local, valid)
+        row = np.cumsum(acted.reshape(-1)).reshape(t_n, b) - 1  # each acting (step, episode)'s row of R
+        hops = joined_hops([s["hops"] for s in steps], list(row))
+        graph_r = self.gcn.read_out(feats, hops, len(picked))
         graph = scatter_rows(graph_r, picked, t_n * b).view(t_n, b, h)
         cell = self.cell
         hs = torch.lstm(
@@ -208,14 +232,44 @@ class GBE(LearnedAgent):
         return logits, values, states, views, [{} for _ in steps]
 
     def rollout_loss(self, env: SoonEnv, episodes: list[Episode]) -> tuple[torch.Tensor, dict[str, float]]:
-        il = self.rollout(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
+        il, sampled = self.training_rollouts(env, episodes, self.rollout)
+        return self.losses(*self.loss_roles(il, sampled))
+
+    def training_rollouts(self, env: SoonEnv, episodes: list[Episode], run: Callable) -> tuple[Any, Any]:
+        """The teacher-forced rollout (when IL trains) and the sampled one (when A2C or GE does), each ``run(env,
+        episodes, mode, teacher)`` (:meth:`rollout`, or :meth:`trace_rollout`), None when not needed."""
+        il = run(env, episodes, "teacher", "reference") if self.weight("il") > 0 else None
         explore = self.weight("rl") > 0 or self.weight("ge") > 0
-        sampled = self.rollout(env, episodes, "sample", self.config.ge_teacher) if explore else None
-        return self.losses(
-            il=(il,) if il is not None else (),
-            rl=sampled if self.weight("rl") > 0 else None,
-            ge=sampled if self.weight("ge") > 0 else None,
+        return il, run(env, episodes, "sample", self.config.ge_teacher) if explore else None
+
+    def loss_roles(self, il: Rollout | None, sampled: Rollout | None) -> tuple:
+        """:meth:`losses`'s ``il``, ``rl`` and ``ge`` arguments of the two rollouts."""
+        explores = sampled is not None
+        return (
+            (il,) if il is not None else (),
+            sampled if explores and self.weight("rl") > 0 else None,
+            sampled if explores and self.weight("ge") > 0 else None,
         )
+
+    def backward(self, env: SoonEnv, episodes: list[Episode]) -> dict[str, float]:
+        """:meth:`rollout_loss`'s gradient one rollout's graph at a time: both rollouts run without gradients
+        first (the sampled one does not depend on the other), the stop and localisation terms are normalised over
+        both (:class:`LossPool`), then each is replayed and its part of the loss back-propagated before the next:
+        the same sum, about half the activations held."""
+        il, sampled = self.training_rollouts(env, episodes, self.trace_rollout)
+        traced = [t for t in (il, sampled) if t is not None]
+        pool = LossPool.of([t.rollout for t in traced], self.config.stop_recognition)
+        logs: dict[str, float] = {}
+        for part in traced:
+            rec = self.replay_rollout(part)
+            loss, part_logs = self.losses(*self.loss_roles(rec if part is il else None, None if part is il else rec),
+                                          pool=pool)  # fmt: skip
+            loss.backward()
+            for key, value in part_logs.items():  # the loss and its terms sum over the parts
+                logs[key] = logs.get(key, 0.0) + value if key.startswith("loss") else value
+            part.rollout = Rollout()  # its graph is spent: let the next part's replay have the memory
+            del rec, loss
+        return logs
 
 
 class GBENoGE(GBE):

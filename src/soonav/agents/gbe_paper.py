@@ -125,6 +125,16 @@ class GBEPaper(GBE):
         here = nodes_in[torch.arange(len(state), device=state.device), current] if self.has("current_stop") else None
         return self.scorer(state, nodes_in, frontier, here)
 
+    def graph_record(self, mem: GraphMemory, local: np.ndarray, active: np.ndarray) -> dict:
+        """The explored edges ``[B, N, N]`` (the replay's dense GCN reads them)."""
+        n = mem.size
+        return {"adjacency": mem.adj[:, :n, :n].copy()}
+
+    def graph_read_out(self, feats: torch.Tensor, mask: torch.Tensor, snap: dict, active: np.ndarray) -> torch.Tensor:
+        adjacency = normalised_adjacency(torch.from_numpy(snap["adjacency"]).to(self.device), mask)
+        rows = mask & torch.from_numpy(active).to(self.device)[:, None]  # a finished episode's graph is not computed
+        return self.gcn.local_mean(feats, adjacency, torch.from_numpy(snap["local"]).to(self.device), rows)
+
     def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, list[dict]]:
         """All steps at once, as :meth:`GBE.replay`, with the paper's pieces."""
         steps, b, h, dev = trace.steps, len(self.episodes), self.config.hidden, self.device

@@ -28,6 +28,13 @@ def normalised_adjacency(adjacency: torch.Tensor, mask: torch.Tensor) -> torch.T
     return a / a.sum(-1, keepdim=True).clamp(min=1.0)
 
 
+def normalised_adjacency_np(adjacency: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """:func:`normalised_adjacency` of NumPy arrays (float32 ``[B, N, N]``, bool ``[B, N]``): the same values."""
+    a = adjacency * (mask[:, None, :] & mask[:, :, None]).astype(np.float32)
+    a[:, np.arange(a.shape[1]), np.arange(a.shape[1])] += mask
+    return a / np.maximum(a.sum(-1, keepdims=True, dtype=np.float32), np.float32(1.0))
+
+
 class NodeFeatures:
     """Node features ``V [B, N, H]`` as rows of a table ``[M, H]`` picked by an index ``[B, N]``: a replay's
     every (step, slot) reads a running mean or a visit encoding, and what reads the features (the GCN at the
@@ -92,21 +99,26 @@ class GCN(nn.Module):
 
         ``rows [B, N]`` (optional): the nodes whose layer outputs may be computed, the valid slots (``A``'s other
         columns are zero: the same output) of the graphs whose output is used (another graph's may be anything)."""
+        a = _numpy(adjacency)
+        hops = read_out_hops(a, _numpy(local), None if rows is None else _numpy(rows), len(self.layers))
+        return self.read_out(features, hops, len(a))
+
+    def read_out(self, features: torch.Tensor | NodeFeatures, hops: ReadOutHops, graphs: int) -> torch.Tensor:
+        """:meth:`local_mean` ``[graphs, H]`` from its :class:`ReadOutHops` (made once: a rollout's step records
+        them for its replay, which joins every step's with :func:`joined_hops`)."""
         nodes = features if isinstance(features, NodeFeatures) else NodeFeatures.dense(features)
         dev = nodes.table.device
 
         def tensor(values: np.ndarray) -> torch.Tensor:
             return torch.from_numpy(values).to(dev)
 
-        a = _numpy(adjacency)
-        hops = read_out_hops(a, _numpy(local), None if rows is None else _numpy(rows), len(self.layers))
         x = nodes.table.index_select(0, nodes.index[tensor(hops.inputs[0]), tensor(hops.inputs[1])])  # [M, H]
         for layer, (source, weight, offsets, own) in zip(self.layers, hops.layers):
             weights = tensor(weight).to(x.dtype)
             summed = F.embedding_bag(tensor(source), x, tensor(offsets), mode="sum", per_sample_weights=weights)
             x = x.index_select(0, tensor(own)) + torch.relu(layer(summed))  # (A x) W + b at the wanted nodes
-        total = x.new_zeros(len(a), x.shape[1]).index_add_(0, tensor(hops.graph), x)
-        return total / tensor(np.maximum(np.bincount(hops.graph, minlength=len(a)), 1)).to(x.dtype)[:, None]
+        total = x.new_zeros(graphs, x.shape[1]).index_add_(0, tensor(hops.graph), x)
+        return total / tensor(np.maximum(np.bincount(hops.graph, minlength=graphs), 1)).to(x.dtype)[:, None]
 
 
 def _numpy(values: torch.Tensor | np.ndarray) -> np.ndarray:
@@ -146,6 +158,32 @@ def read_out_hops(adjacency: np.ndarray, local: np.ndarray, rows: np.ndarray | N
         offsets = np.searchsorted(edge, np.arange(len(graph)))
         steps.append((position[graph[edge], col], weight, offsets, position[graph, node]))
     return ReadOutHops(inputs, steps, graph)
+
+
+def joined_hops(hops: Sequence[ReadOutHops], graph_rows: Sequence[np.ndarray]) -> ReadOutHops:
+    """One :class:`ReadOutHops` of several (a rollout's steps), graph ``g`` of part ``i`` renamed
+    ``graph_rows[i][g]``: :meth:`GCN.read_out` of the whole is each part's read-out at those rows. The renamed
+    graphs must keep the parts' order (ascending over the parts in turn, as the rows of a flat ``T B`` grid)."""
+    if not hops:
+        empty = np.zeros(0, dtype=np.int64)
+        return ReadOutHops((empty, empty), [], empty)
+
+    def cat(values: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate(values)
+
+    inputs = (cat([rows[h.inputs[0]] for h, rows in zip(hops, graph_rows)]), cat([h.inputs[1] for h in hops]))
+    below = [len(h.inputs[0]) for h in hops]  # each part's rows in the layer below
+    layers = []
+    for i in range(len(hops[0].layers)):
+        parts = [h.layers[i] for h in hops]
+        start = np.cumsum([0, *below[:-1]])
+        edges = np.cumsum([0, *(len(p[0]) for p in parts[:-1])])
+        layers.append((
+            cat([p[0] + s for p, s in zip(parts, start)]), cat([p[1] for p in parts]),
+            cat([p[2] + e for p, e in zip(parts, edges)]), cat([p[3] + s for p, s in zip(parts, start)]),
+        ))  # fmt: skip
+        below = [len(p[3]) for p in parts]
+    return ReadOutHops(inputs, layers, cat([rows[h.graph] for h, rows in zip(hops, graph_rows)]))
 
 
 class GraphMemory:

@@ -76,7 +76,11 @@ def a2c_loss(
 
 
 def stop_recognition_loss(
-    stop_logits: list[torch.Tensor], at_target: list[np.ndarray], active: list[np.ndarray], balanced: bool = True
+    stop_logits: list[torch.Tensor],
+    at_target: list[np.ndarray],
+    active: list[np.ndarray],
+    balanced: bool = True,
+    counts: tuple[int, int] | None = None,
 ) -> torch.Tensor:
     """Binary cross-entropy of the STOP logit against "stands on a target viewpoint".
 
@@ -84,17 +88,22 @@ def stop_recognition_loss(
     step the teacher says STOP. ``balanced``: the positives (about 1 step in 40) and the
     negatives are averaged apart and weighted equally (0 when a class is absent); else every
     active step weighs the same (the classes' own prior). ``stop_logits [B]`` per step.
+    ``counts``: the active positives and negatives to average by (default: these steps'), when these
+    steps are part of a batch's (the parts' losses then sum to the batch's).
     """
     z = torch.cat(stop_logits)
     y = torch.from_numpy(np.concatenate(at_target)).to(z.device)
     m = torch.from_numpy(np.concatenate(active)).to(z.device)
+    if counts is None:
+        counts = (int((y & m).sum()), int((~y & m).sum()))
     losses = F.binary_cross_entropy_with_logits(z, y.to(z.dtype), reduction="none")
     total = z.sum() * 0.0
     if not balanced:
-        return total + losses[m].mean() if m.any() else total
-    for cls in (y & m, ~y & m):
-        if cls.any():
-            total = total + 0.5 * losses[cls].mean()
+        n = counts[0] + counts[1]
+        return total + losses[m].sum() / n if n else total
+    for cls, n in zip((y & m, ~y & m), counts, strict=True):
+        if n:
+            total = total + 0.5 * losses[cls].sum() / n
     return total
 
 

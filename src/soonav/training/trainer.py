@@ -325,13 +325,18 @@ class Trainer:
         t = self.config.train
         global_batch = self.sampler.next(t.batch_size * self.dist.world)
         episodes = [self.train_episodes[i] for i in distributed.shard(global_batch, self.dist)]
-        loss, logs = self.model(self.env, episodes)
-        if self.optimizer is not None:
+        if self.optimizer is None:  # nothing to train: the loss for the logs
+            logs = self.model(self.env, episodes)[1]
+        else:
+            self.optimizer.zero_grad(set_to_none=True)
+            if self.model is not self.agent:  # DistributedDataParallel: one forward (the model's), one backward
+                loss, logs = self.model(self.env, episodes)
+                loss.backward()
+            else:  # the agent's own way to the same gradient (GBE: a rollout's graph at a time)
+                logs = self.agent.backward(self.env, episodes)
             logs["lr"] = t.lr * lr_factor(self.step, self.config)
             for group in self.optimizer.param_groups:
                 group["lr"] = logs["lr"]
-            self.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
             if t.grad_clip > 0:
                 logs["grad_norm"] = float(torch.nn.utils.clip_grad_norm_(self.agent.parameters(), t.grad_clip))
             self.optimizer.step()

@@ -1,0 +1,75 @@
+"""GBE's gradient taken one rollout's graph at a time (``Agent.backward``) equals the whole loss's."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+import torch
+from test_training_fixtures import tiny_gbe
+
+from soonav.agents import make_agent
+
+
+def gradients(agent: torch.nn.Module) -> dict[str, torch.Tensor]:
+    out = {n: p.grad.clone() for n, p in agent.named_parameters() if p.grad is not None}
+    agent.zero_grad(set_to_none=True)
+    return out
+
+
+@pytest.mark.parametrize("form", ["balanced", "natural", "decision"])
+@pytest.mark.parametrize("name", ["gbe", "gbe_paper"])
+def test_backward_in_parts_equals_the_whole_losss_gradient(tmp_path, name: str, form: str) -> None:
+    env, episodes, config, base = tiny_gbe(tmp_path, max_steps=8)
+    config = replace(config, stop_recognition=form, stop_weight=1.0)
+    torch.manual_seed(0)
+    agent = make_agent(name, config, base.vocab, base.feature_dim, base.angle_dim)
+    agent.train()
+    torch.manual_seed(1)
+    loss, whole_logs = agent.rollout_loss(env, episodes)
+    loss.backward()
+    whole = gradients(agent)
+    torch.manual_seed(1)
+    parts_logs = agent.backward(env, episodes)
+    parts = gradients(agent)
+    assert set(parts) == set(whole) and whole
+    for key, grad in whole.items():
+        assert torch.allclose(parts[key], grad, atol=1e-6, rtol=1e-4), key
+    assert set(parts_logs) == set(whole_logs)
+    for key, value in whole_logs.items():
+        assert parts_logs[key] == pytest.approx(value, rel=1e-5, abs=1e-6), key
+    assert whole_logs["loss_stop"] > 0 and whole_logs["loss_loc"] > 0  # both pooled terms were in play
+
+
+@pytest.mark.parametrize("mode,teacher", [("teacher", "reference"), ("sample", "nearest_frontier")])
+def test_loss_pool_counts_the_steps_the_stop_loss_reads(tmp_path, mode: str, teacher: str) -> None:
+    """The counts recorded while tracing (no outputs yet) are those of the replayed outputs: the decision form's
+    steps with a move besides STOP (from the logits), every form's active steps on and off a target."""
+    import numpy as np
+
+    from soonav.agents.base import LossPool
+    from soonav.agents.losses import stop_against_moves
+
+    env, episodes, _, agent = tiny_gbe(tmp_path, max_steps=8)
+    torch.manual_seed(1)
+    rec = agent.rollout(env, episodes, mode, teacher)
+    has_move = [stop_against_moves(z)[1] for z in rec.logits]
+    on = [m & (d == 0.0) for d, m in zip(rec.distances, rec.masks)]
+    off = [m & (d != 0.0) for d, m in zip(rec.distances, rec.masks)]
+    assert LossPool.of([rec], "balanced") == LossPool(int(np.sum(on)), int(np.sum(off)), int(rec.loc_loss is not None))
+    decision = LossPool.of([rec], "decision")
+    assert (decision.at_target, decision.elsewhere) == (
+        sum(int((a & h).sum()) for a, h in zip(on, has_move)),
+        sum(int((a & h).sum()) for a, h in zip(off, has_move)),
+    )
+    from soonav.agents.base import Rollout
+
+    made = Rollout(
+        distances=[np.array([0.0, 3.0, 0.0]), np.array([2.0, 0.0, 1.0])],
+        masks=[np.array([True, True, False]), np.array([True, True, True])],
+        movable=[np.array([False, True, True]), np.array([True, True, False])],
+        located=2,
+    )
+    assert LossPool.of([made, made], "balanced") == LossPool(4, 6, 2)
+    assert LossPool.of([made], "natural") == LossPool(2, 3, 1)
+    assert LossPool.of([made], "decision") == LossPool(1, 2, 1)  # a step without a move weighs nothing
