@@ -73,3 +73,38 @@ def test_loss_pool_counts_the_steps_the_stop_loss_reads(tmp_path, mode: str, tea
     assert LossPool.of([made, made], "balanced") == LossPool(4, 6, 2)
     assert LossPool.of([made], "natural") == LossPool(2, 3, 1)
     assert LossPool.of([made], "decision") == LossPool(1, 2, 1)  # a step without a move weighs nothing
+
+
+def test_the_trainer_takes_the_agents_gradient_and_a_reference_agents_loss(tmp_path, monkeypatch) -> None:
+    """One process: ``train_step`` asks our agent for its gradient (``Agent.backward``); an agent of another package
+    (the frozen 6a83043 GBE ``benchmarks/train.py`` times, no ``backward``) trains by its loss's backward."""
+    import sys
+    from pathlib import Path
+
+    from test_training_fixtures import write_tiny_benchmark
+
+    from soonav.agents import channel_words
+    from soonav.agents.gbe import GBE
+    from soonav.config import RunConfig, apply_overrides
+    from soonav.training.trainer import Trainer, make_optimizer
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import reference
+
+    bench = write_tiny_benchmark(tmp_path / "tiny")
+    fast = ["train.batch_size=4", "train.progress=false", "train.tensorboard=false", "agent.hidden=32",
+            "env.max_steps=8"]  # fmt: skip
+    trainer = Trainer(apply_overrides(RunConfig(agent_name="gbe", data=str(bench), out=str(tmp_path / "r")), fast))
+    calls = []
+    monkeypatch.setattr(GBE, "backward", lambda self, env, eps: calls.append(len(eps)) or {"loss": 0.0})
+    trainer.train_step()
+    assert calls == [4]
+    ref = reference.AGENTS["gbe"](
+        trainer.config.agent, trainer.vocab, trainer.features.dim, trainer.env.config.angle_dim,
+        channel_words(trainer.features),
+    )  # fmt: skip
+    trainer.agent = trainer.model = ref
+    trainer.optimizer = make_optimizer(list(ref.parameters()), trainer.config)
+    before = [p.detach().clone() for p in ref.parameters()]
+    logs = trainer.train_step()
+    assert logs["loss"] > 0 and any(not torch.equal(a, p) for a, p in zip(before, ref.parameters()))

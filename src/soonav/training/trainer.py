@@ -22,6 +22,7 @@ import torch
 from tqdm import tqdm
 
 from soonav.agents import channel_words, make_agent
+from soonav.agents.base import Agent
 from soonav.agents.text import build_vocab
 from soonav.config import ConfigError, RunConfig, from_dict, to_dict
 from soonav.data import Benchmark
@@ -329,11 +330,11 @@ class Trainer:
             logs = self.model(self.env, episodes)[1]
         else:
             self.optimizer.zero_grad(set_to_none=True)
-            if self.model is not self.agent:  # DistributedDataParallel: one forward (the model's), one backward
+            if self.model is self.agent and isinstance(self.agent, Agent):  # its own way to the gradient (GBE: in
+                logs = self.agent.backward(self.env, episodes)  # parts, a rollout's graph at a time)
+            else:  # DistributedDataParallel (one forward, one backward), or another package's agent (a reference)
                 loss, logs = self.model(self.env, episodes)
                 loss.backward()
-            else:  # the agent's own way to the same gradient (GBE: a rollout's graph at a time)
-                logs = self.agent.backward(self.env, episodes)
             logs["lr"] = t.lr * lr_factor(self.step, self.config)
             for group in self.optimizer.param_groups:
                 group["lr"] = logs["lr"]
