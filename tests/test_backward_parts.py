@@ -17,11 +17,16 @@ def gradients(agent: torch.nn.Module) -> dict[str, torch.Tensor]:
     return out
 
 
-@pytest.mark.parametrize("form", ["balanced", "natural", "decision"])
-@pytest.mark.parametrize("name", ["gbe", "gbe_paper"])
-def test_backward_in_parts_equals_the_whole_losss_gradient(tmp_path, name: str, form: str) -> None:
+@pytest.mark.parametrize("form,feature_dropout", [("balanced", 0.0), ("natural", 0.0), ("decision", 0.0),
+                                                  ("balanced", 0.3)])  # fmt: skip
+@pytest.mark.parametrize("name", ["gbe", "gbe_no_ge", "gbe_paper"])
+def test_backward_in_parts_equals_the_whole_losss_gradient(
+    tmp_path, name: str, form: str, feature_dropout: float
+) -> None:
+    """The same gradient and logs; with feature dropout (each rollout's own channel mask, drawn at its reset) the
+    teacher-forced replay, run after the sampled rollout's reset, still reads its own instruction state and mask."""
     env, episodes, config, base = tiny_gbe(tmp_path, max_steps=8)
-    config = replace(config, stop_recognition=form, stop_weight=1.0)
+    config = replace(config, stop_recognition=form, stop_weight=1.0, feature_dropout=feature_dropout)
     torch.manual_seed(0)
     agent = make_agent(name, config, base.vocab, base.feature_dim, base.angle_dim)
     agent.train()
