@@ -589,3 +589,43 @@ def test_speaker_decoders_attention_over_all_words_equals_the_per_word_one() -> 
     g = torch.randn_like(want)
     for x, y in zip(torch.autograd.grad(got, (h, memory), g), torch.autograd.grad(want, (h, memory), g)):
         assert torch.allclose(x, y, atol=TOL)
+
+
+@pytest.mark.parametrize("mode,teacher", [("teacher", "reference"), ("sample", "nearest_frontier")])
+def test_auxrns_tasks_on_a_replayed_rollout_equal_the_step_by_step_ones(setup, mode, teacher) -> None:
+    """The replay keeps views at the acting rows only and hands AuxRN each step's mean view: the four losses
+    (and the follower's logits) equal those of the same rollout run step by step with gradients."""
+    _, env, episodes, _ = setup
+    agent, _ = pair("auxrn", setup)
+    agent.eval()
+    batch = episodes[:6]
+    tokens = torch.from_numpy(agent.vocab.batch([ep.instruction for ep in batch], agent.config.max_words))
+    ids = [ep.item_id for ep in batch]
+    losses = []
+    for rollout in (agent.rollout, agent._rollout):  # the replay, then the plain step-by-step path
+        torch.manual_seed(1)
+        rec = rollout(env, batch, mode, teacher)
+        losses.append((rec, {k: float(v.detach()) for k, v in agent.aux(rec, agent.summary, tokens, ids).items()}))
+    (replayed, new), (plain, old) = losses
+    assert [t.path for t in replayed.trajectories] == [t.path for t in plain.trajectories]
+    assert len({len(t.path) for t in plain.trajectories}) > 1  # episodes end at different steps
+    assert close(replayed.logits, plain.logits, plain.masks) < TOL
+    assert new.keys() == old.keys() == {"retell", "progress", "angle", "match"}
+    for key in new:
+        assert abs(new[key] - old[key]) < TOL, key
+
+
+def test_followers_attention_over_the_acting_episodes_equals_the_one_over_zero_padded_views(setup) -> None:
+    """The replay attends over the views of the episodes still acting only: their rows equal the attention over
+    every episode's views with the ended ones' at zero, and the ended ones get what those zero views give."""
+    agent, _ = pair("speaker_follower", setup)
+    torch.manual_seed(3)
+    b, h = 5, agent.config.hidden
+    query = torch.randn(b, h)
+    for who in (np.array([1, 3, 4]), np.array([2]), np.arange(b)):
+        acting = torch.randn(len(who), 36, h)
+        padded = torch.zeros(b, 36, h)
+        padded[torch.from_numpy(who)] = acting
+        expected = agent.views(padded, query)
+        got = agent.attend_acting(acting, query, who)
+        assert torch.allclose(got, expected, atol=TOL)

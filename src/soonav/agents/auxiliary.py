@@ -21,11 +21,18 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from soonav.agents.base import Rollout
+from soonav.agents.base import Rollout, StepOutput
 from soonav.agents.speaker import InstructionDecoder
 
 #: The tasks, by the name each loss is logged under.
 TASKS = ("retell", "progress", "angle", "match")
+
+
+def mean_view(out: StepOutput) -> torch.Tensor:
+    """A step's mean projected view ``[B, H]``: the replay's (``extra["views_mean"]``, it keeps no views) or the
+    step's own views'."""
+    held = out.extra.get("views_mean")
+    return held if held is not None else out.views.mean(1)
 
 
 class AuxiliaryTasks(nn.Module):
@@ -41,7 +48,7 @@ class AuxiliaryTasks(nn.Module):
 
     def encode(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The trajectory encoding at every step ``[B, T, H]``, its mask ``[B, T]`` and the final one ``[B, H]``."""
-        steps = [torch.cat([out.views.mean(1), out.extra["chosen"]], 1) for out in rollout.outputs]
+        steps = [torch.cat([mean_view(out), out.extra["chosen"]], 1) for out in rollout.outputs]
         x = torch.stack(steps, 1)
         mask = torch.from_numpy(np.stack(rollout.masks, 1)).to(x.device)
         states, _ = self.trajectory(x)

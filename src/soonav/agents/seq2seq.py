@@ -22,7 +22,16 @@ import torch
 from torch import nn
 
 from soonav.agents.auxiliary import AuxiliaryTasks
-from soonav.agents.base import LearnedAgent, Rollout, StepOutput, Trace, scatter_rows, stack_padded, trace_active
+from soonav.agents.base import (
+    ActedRows,
+    LearnedAgent,
+    Rollout,
+    StepOutput,
+    Trace,
+    scatter_rows,
+    stack_padded,
+    trace_active,
+)
 from soonav.agents.encoders import ActionScorer, CandidateEncoder, CrossModalAttention
 from soonav.agents.losses import imitation_loss
 from soonav.agents.speaker import SpeakerModel, SpeakerScorer, load_speaker
@@ -75,18 +84,35 @@ class Follower(LearnedAgent):
         self.prev = torch.zeros_like(self.summary)
 
     def step(self, obs: Observation) -> StepOutput:
-        views, cands = self.encode(obs)
+        """One decision for the episodes still going (a finished episode's row: -1e9 logits, zero outputs, its
+        recurrent state left as it was: nothing reads it again)."""
+        b = len(obs)
+        rows = np.flatnonzero(~obs.done)
+        whole = len(rows) == b
+        at = None if whole else torch.from_numpy(rows).to(self.device)
+
+        def mine(x: torch.Tensor) -> torch.Tensor:  # the acting episodes' rows of a [B, ...] tensor
+            return x if at is None else x[at]
+
+        def whole_batch(x: torch.Tensor, fill: float = 0.0) -> torch.Tensor:  # back to [B, ...]
+            return x if at is None else scatter_rows(x, at, b, fill)
+
+        views, cands = self.encode(obs) if whole else self.encode(obs, rows)  # [R, 36, H], [R, K, H]
         self.record_distance(obs)
-        cands = self.with_travel(cands, obs.cand_distance)
-        attended = self.drop(self.views(views, self.h), "pool")
-        self.h, self.c = self.cell(torch.cat([attended, self.prev], 1), (self.h, self.c))
-        state = self.cross(self.h, self.ctx, self.ctx_mask)
-        mask = torch.from_numpy(obs.cand_mask).to(self.device)
-        logits = self.scorer(state, cands, mask, self.stop_candidate(attended))
-        nodes = np.concatenate([np.full((len(obs), 1), -1, dtype=np.int64), obs.cand_node], axis=1)
-        value = self.value_head(state).squeeze(1)
+        cands = self.with_travel(cands, obs.cand_distance[rows])
+        attended = self.drop(self.views(views, mine(self.h)), "pool", None if whole else rows)
+        h, c = self.cell(torch.cat([attended, mine(self.prev)], 1), (mine(self.h), mine(self.c)))
+        self.h, self.c = (h, c) if whole else (self.h.index_copy(0, at, h), self.c.index_copy(0, at, c))
+        state = self.cross(h, mine(self.ctx), mine(self.ctx_mask))
+        mask = torch.from_numpy(obs.cand_mask[rows]).to(self.device)
+        logits = whole_batch(self.scorer(state, cands, mask, self.stop_candidate(attended)), -1e9)
+        nodes = np.concatenate([np.full((b, 1), -1, dtype=np.int64), obs.cand_node], axis=1)
         angle4 = obs.cand_feature[:, :, self.feature_dim : self.feature_dim + 4]
-        return StepOutput(logits, nodes, state, views, value, {"cands": cands, "h": self.h, "angle4": angle4})
+        extra = {"cands": whole_batch(cands), "h": self.h, "angle4": angle4}
+        if self.trace is not None:  # a traced rollout only chooses: its replay computes the state, views and value
+            return StepOutput(logits, nodes, None, None, None, extra)
+        value = self.value_head(state).squeeze(1)
+        return StepOutput(logits, nodes, whole_batch(state), whole_batch(views), whole_batch(value), extra)
 
     def lean_step(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         self.record_inputs(obs)
@@ -102,16 +128,25 @@ class Follower(LearnedAgent):
         self.prev = with_stop[torch.arange(len(index), device=cands.device), index]
         out.extra.update(chosen=self.prev, choice=np.asarray(actions))
 
-    def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, list[dict]]:
+    def attend_acting(self, views: torch.Tensor, query: torch.Tensor, who: np.ndarray) -> torch.Tensor:
+        """The attended panoramas ``[B, H]`` of the episodes ``who`` (ascending) whose projected views ``[len(who),
+        36, H]`` these are, under their rows of ``query [B, H]``; zero for the others (what attending over zero views
+        gives)."""
+        if len(who) == len(query):
+            return self.views(views, query)
+        rows = torch.from_numpy(who).to(query.device)
+        return scatter_rows(self.views(views, query[rows]), rows, len(query))
+
+    def replay(self, trace: Trace) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, ActedRows, list[dict]]:
         """All steps: encodings, cross-modal attention and scores batched over time; only the attention
-        over the views (its query is the previous state) and the LSTM cell run step by step. Views and
-        candidates are encoded where an episode acted only (zeros after it ended: outputs nothing reads)."""
+        over the views (its query is the previous state, over the episodes still acting) and the LSTM cell run
+        step by step. Views and candidates are encoded where an episode acted only (zeros after it ended:
+        outputs nothing reads)."""
         steps, b, h, dev = trace.steps, len(self.episodes), self.config.hidden, self.device
         t_n = len(steps)
         acted = trace_active(steps)  # [T, B]
         picked = torch.from_numpy(np.flatnonzero(acted)).to(dev)
         views_r, cands_r = self.encode_replay(trace, acted)  # [R, 36, H], [R, K, H]
-        views = scatter_rows(views_r, picked, t_n * b).view(t_n, b, 36, h)
         cands = scatter_rows(cands_r, picked, t_n * b).view(t_n, b, -1, h)
         cands = self.with_travel(cands, stack_padded([s["distance"] for s in steps]))
         with_stop = torch.cat([cands.new_zeros(t_n, b, 1, h), cands], 2)
@@ -122,12 +157,15 @@ class Follower(LearnedAgent):
         ]
         mask = self.replay_mask("pool", cands[:, :, 0])
         hx, cx, prev, hs, pooled = self.summary, torch.zeros_like(self.summary), torch.zeros_like(self.summary), [], []
-        # per-step slices by unbind: one backward node for all steps (``x[t]`` in the loop would each add a
-        # zero-filled gradient of the whole [T, ...] tensor, quadratic in T)
-        views_t, chosen_t = views.unbind(0), chosen.unbind(0)
+        # per-step slices by split / unbind: one backward node for all steps (``x[t]`` in the loop would each add
+        # a zero-filled gradient of the whole [T, ...] tensor, quadratic in T). Each step attends over the views of
+        # the episodes that acted only (their rows of ``views_r`` are contiguous, in episode order); an ended
+        # episode's attended panorama is zero, as the attention over its zero views gave (nothing reads it).
+        counts = acted.sum(1)
+        views_t, chosen_t = views_r.split(counts.tolist()), chosen.unbind(0)
         mask_t = mask.unbind(0) if mask is not None else None
         for t in range(t_n):
-            attended = self.views(views_t[t], hx)
+            attended = self.attend_acting(views_t[t], hx, np.flatnonzero(acted[t]))
             attended = attended * mask_t[t] if mask_t is not None else attended
             hx, cx = self.cell(torch.cat([attended, prev], 1), (hx, cx))
             hs.append(hx)
@@ -139,11 +177,16 @@ class Follower(LearnedAgent):
         here = self.stop_candidate(torch.cat(pooled))
         logits = self.scorer(states, cands.view(t_n * b, k, h), cand_mask.view(t_n * b, k), here).view(t_n, b, k + 1)
         values = self.value_head(states).view(t_n, b)
+        # AuxRN's trajectory input, each step's mean view [B, H] (zero for ended episodes, as before); views are
+        # kept at the acting rows only (the localisation loss reads the stops')
+        views_mean = [None] * t_n
+        if getattr(self, "aux", None) is not None:
+            views_mean = scatter_rows(views_r.mean(1), picked, t_n * b).view(t_n, b, h).unbind(0)
         extras = [
-            {"cands": c, "h": h_t, "chosen": ch, "choice": choice, "angle4": s["angle4"]}
-            for c, h_t, ch, choice, s in zip(cands.unbind(0), hs, chosen_t, trace.choices, steps)
+            {"cands": c, "h": h_t, "chosen": ch, "choice": choice, "angle4": s["angle4"], "views_mean": m}
+            for c, h_t, ch, choice, s, m in zip(cands.unbind(0), hs, chosen_t, trace.choices, steps, views_mean)
         ]
-        return logits, values, states.view(t_n, b, h), views, extras
+        return logits, values, states.view(t_n, b, h), ActedRows(views_r, np.flatnonzero(acted), b), extras
 
     # --- Speaker-Follower's own parts ----------------------------------------------------
     def build_speaker(self) -> None:
