@@ -7,6 +7,7 @@ import math
 import os
 import shutil
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -57,6 +58,28 @@ def test_run_directory_and_outputs(bench_dir: Path, tmp_path: Path) -> None:
     assert state["step"] == 4
     lines = [json.loads(x) for x in (out / "train.log").read_text().splitlines()]
     assert [r["iteration"] for r in lines if "loss" in r] == [1, 2, 3, 4]
+    steps = [r for r in lines if "loss" in r]
+    assert all(r["train_episodes_per_s"] >= r["episodes_per_s"] > 0 for r in steps)
+
+
+def test_the_training_steps_rate_leaves_validation_out(bench_dir: Path, tmp_path: Path, monkeypatch) -> None:
+    """``train_episodes_per_s`` counts the time in the training steps only; ``episodes_per_s`` the run's."""
+    cfg = _config(bench_dir, tmp_path / "run", "gbe", "train.iterations=3", "train.eval_every=2")
+    trainer = Trainer(cfg)
+    validate = trainer._evaluate_and_keep_best
+
+    def slow_validation() -> None:
+        time.sleep(1.0)
+        validate()
+
+    monkeypatch.setattr(trainer, "_evaluate_and_keep_best", slow_validation)
+    trainer.fit()
+    steps = [json.loads(x) for x in (tmp_path / "run" / "train.log").read_text().splitlines()]
+    steps = [r for r in steps if "loss" in r]
+    assert steps[1]["train_episodes_per_s"] >= steps[1]["episodes_per_s"]  # before the validation
+    seconds = 3 * cfg.train.batch_size / steps[2]["episodes_per_s"]
+    train_seconds = 3 * cfg.train.batch_size / steps[2]["train_episodes_per_s"]
+    assert 1.0 <= seconds - train_seconds < 1.0 + train_seconds + 0.5
 
 
 def test_seeded_runs_are_identical(bench_dir: Path, tmp_path: Path) -> None:

@@ -423,18 +423,25 @@ class Trainer:
             total=t.iterations, initial=self.step, desc=f"train {self.config.agent_name}", unit="it",
             disable=not (self.dist.main and t.progress), dynamic_ncols=True,
         )  # fmt: skip
-        started, done_eps = time.perf_counter(), 0
+        started, done_eps, training_s = time.perf_counter(), 0, 0.0  # training_s: in train_step only
         self.clock = started
         saved = started  # when last.pt was last written
         # several ranks could stop at different iterations and leave the others waiting in a collective: there a
         # signal acts as it always did (the timed checkpoints still bound the loss)
         with GracefulStop() if self.dist.world == 1 else GracefulStop(signums=()) as stop:
             while self.step < t.iterations:
+                stepped = time.perf_counter()
                 logs = self.train_step()
+                training_s += time.perf_counter() - stepped
                 done_eps += t.batch_size * self.dist.world
+                # the run's rate (validations and checkpoints included) and the training steps' own
                 logs["episodes_per_s"] = done_eps / max(time.perf_counter() - started, 1e-9)
+                logs["train_episodes_per_s"] = done_eps / max(training_s, 1e-9)
                 bar.update(1)
-                bar.set_postfix(loss=f"{logs['loss']:.3f}", eps=f"{logs['episodes_per_s']:.1f}")
+                bar.set_postfix(
+                    loss=f"{logs['loss']:.3f}", eps=f"{logs['episodes_per_s']:.1f}",
+                    train_eps=f"{logs['train_episodes_per_s']:.1f}",
+                )  # fmt: skip
                 self.log({"iteration": self.step, **logs})
                 if t.eval_every > 0 and self.step % t.eval_every == 0 and self.step < t.iterations:
                     self._evaluate_and_keep_best()
