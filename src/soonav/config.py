@@ -71,6 +71,11 @@ class AgentConfig:
     stop_recognition: str = "balanced"
     gamma: float = 0.9
     path_cost: float = 0.0  # A2C reward minus this per metre walked (a graph jump costs its length)
+    #: A2C's policy term over STOP too (True: the papers' A2C, STOP one of its actions). False (ours, issue 15's
+    #: early stops): A2C weighs the moves only, each by its log-probability among the moves, and a step that
+    #: stopped has no policy term; STOP learns from imitation and the stop-recognition loss (the critic and the
+    #: entropy as before)
+    a2c_stop: bool = True
     entropy: float = 0.01
     value_weight: float = 0.5
     # issue 17: the baselines' own parts and GBE's additions (README "What each agent is")

@@ -24,7 +24,14 @@ from soonav.agents.encoders import (
     word_grounding,
 )
 from soonav.agents.fast_ops import dropout_mask
-from soonav.agents.losses import IGNORE, a2c_loss, imitation_loss, stop_against_moves, stop_recognition_loss
+from soonav.agents.losses import (
+    IGNORE,
+    a2c_loss,
+    imitation_loss,
+    move_log_probs,
+    stop_against_moves,
+    stop_recognition_loss,
+)
 from soonav.agents.text import Vocab, glove_matrix, instruction_text
 from soonav.agents.travel_cost import charged_choice
 from soonav.config import AgentConfig, ConfigError
@@ -74,6 +81,7 @@ class Rollout:
     label_metres: list[float] = field(default_factory=list)  # shortest-path metres to each move label
     movable: list[np.ndarray] = field(default_factory=list)  # agent had a move besides STOP at the step
     located: int = 0  # stops on a target viewpoint (what the localisation loss reads)
+    choices: list[np.ndarray] = field(default_factory=list)  # the action index taken (0 STOP), not greedy
 
 
 @dataclass(frozen=True)
@@ -442,6 +450,7 @@ class Agent(nn.Module):
                 rec.rewards.append(reward)
                 rec.masks.append(active)
                 rec.movable.append(allowed[:, 1:].any(1))
+                rec.choices.append(choice)
                 if trace is not None:
                     trace.choices.append(choice)
                     continue
@@ -711,8 +720,11 @@ class LearnedAgent(Agent):
             terms["il"] = self.weight("il") * sum(t / max(n, 1) for t, n in parts) / len(parts)
             logs["train_success_il"] = float(np.mean([r.success for r in il]))
         if rl is not None:
+            log_probs, policy_masks = rl.log_probs, None
+            if not getattr(cfg, "a2c_stop", True):  # AgentConfig.a2c_stop (True in configs without it)
+                log_probs, policy_masks = move_log_probs(rl.logits, rl.choices)
             loss, rl_logs = a2c_loss(
-                rl.log_probs,
+                log_probs,
                 rl.entropies,
                 rl.values,
                 np.stack(rl.rewards),
@@ -721,6 +733,7 @@ class LearnedAgent(Agent):
                 cfg.gamma,
                 cfg.value_weight,
                 cfg.entropy,
+                policy_masks,
             )
             terms["rl"] = self.weight("rl") * loss
             logs.update(rl_logs)

@@ -53,16 +53,20 @@ def a2c_loss(
     gamma: float,
     value_weight: float = 0.5,
     entropy_weight: float = 0.01,
+    policy_masks: np.ndarray | None = None,
 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """Advantage actor-critic over a sampled rollout; normalised by the steps taken."""
+    """Advantage actor-critic over a sampled rollout; normalised by the steps taken. ``policy_masks [T, B]``
+    (default ``masks``): the steps with a policy term (the critic and the entropy take every step)."""
     returns = discounted_returns(rewards, masks, gamma, bootstrap)
     device = values[0].device
+    policy_masks = masks if policy_masks is None else masks & policy_masks
     policy, critic, entropy = 0.0, 0.0, 0.0
     for t in range(len(values)):
         m = torch.from_numpy(masks[t].astype(np.float32)).to(device)
+        pm = torch.from_numpy(policy_masks[t].astype(np.float32)).to(device)
         r = torch.from_numpy(returns[t].astype(np.float32)).to(device)
         advantage = (r - values[t]).detach()
-        policy = policy - (log_probs[t] * advantage * m).sum()
+        policy = policy - (log_probs[t] * advantage * pm).sum()
         critic = critic + (((r - values[t]) ** 2) * m).sum()
         entropy = entropy + (entropies[t] * m).sum()
     n = max(float(masks.sum()), 1.0)
@@ -73,6 +77,17 @@ def a2c_loss(
         "entropy": float(entropy.detach()) / n,
     }
     return loss, logs
+
+
+def move_log_probs(logits: list[torch.Tensor], choices: list[np.ndarray]) -> tuple[list[torch.Tensor], np.ndarray]:
+    """Each step's log-probability of the action taken among the moves only (STOP, column 0 of ``logits [B, A]``,
+    left out of the softmax) and ``[T, B]`` where a move was taken (``choices``: action indices, 0 STOP; elsewhere
+    the value is that of the first move and meaningless)."""
+    out = []
+    for z, c in zip(logits, choices, strict=True):
+        index = torch.from_numpy(np.maximum(np.asarray(c) - 1, 0)).to(z.device)
+        out.append(torch.log_softmax(z[:, 1:], 1).gather(1, index[:, None]).squeeze(1))
+    return out, np.stack([np.asarray(c) > 0 for c in choices])
 
 
 def stop_recognition_loss(

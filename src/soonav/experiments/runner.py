@@ -124,6 +124,7 @@ NEUTRAL_ADDITIONS = {
     ("agent", "greedy_stop_offset"): 0.0,  # likewise
     ("agent", "stop_recognition"): "balanced",
     ("train", "weight_average"): 0.0,
+    ("agent", "a2c_stop"): True,
 }
 
 
