@@ -101,10 +101,11 @@ class Budget:
 
 BUDGETS = {
     "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
-    # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 10.3 min on 2 idle cores at
-    # 0761af9 (16.5 at c59ec73 with a 300-iteration speaker, before issue 15's GCN and replay changes): the
-    # 900-iteration speaker 3m03s, GBE 3m12s, GBE w/o GE 3m11s, RCM 3m26s, AuxRN 2m45s, Speaker-Follower 2m27s, two
-    # at a time. Issue 15's target is 10 minutes at 3x these episodes.
+    # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 8.3 min on 2 idle cores
+    # after the followers' steps over the acting episodes (10.3 at 0761af9; 16.5 at c59ec73 with a 300-iteration
+    # speaker, before issue 15's GCN and replay changes): the 900-iteration speaker 2m01s, GBE 2m20s, GBE w/o GE
+    # 2m21s, RCM 2m38s, AuxRN 2m11s, Speaker-Follower 2m02s, two at a time. Issue 15's target is 10 minutes at 3x
+    # these episodes.
     "short": Budget(
         "short",
         "default",
@@ -112,7 +113,7 @@ BUDGETS = {
         batch_size=16,
         eval_every=150,
         eval_max_episodes=120,
-        minutes=11,
+        minutes=9,
         speaker_iterations=900,
     ),
     # long: 3,000 x 16 = 48k episodes, 12 epochs of fao-synth's 4,000 training episodes, at the constant rate: the
