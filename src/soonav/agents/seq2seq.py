@@ -97,7 +97,7 @@ class Follower(LearnedAgent):
         def whole_batch(x: torch.Tensor, fill: float = 0.0) -> torch.Tensor:  # back to [B, ...]
             return x if at is None else scatter_rows(x, at, b, fill)
 
-        views, cands = self.encode(obs) if whole else self.encode(obs, rows)  # [R, 36, H], [R, K, H]
+        views, cands = self.encode(obs, None if whole else rows)  # [R, 36, H], [R, K, H]
         self.record_distance(obs)
         cands = self.with_travel(cands, obs.cand_distance[rows])
         attended = self.drop(self.views(views, mine(self.h)), "pool", None if whole else rows)
