@@ -265,15 +265,17 @@ def test_learned_language_needs_no_minilm_and_the_pretrained_one_says_what_to_in
 
 @pytest.mark.parametrize("pretrained", [pytest.param(True, marks=needs_minilm), False])
 def test_acting_rows_only_equal_every_row(setup, pretrained) -> None:
-    """A step computing the acting agents' rows only gives the values every row's computation gives there:
-    logits at the acting rows (teacher-forced and sampled rollouts whose episodes end at different steps),
-    the same training loss and gradients, the same greedy trajectories."""
+    """A step computing the acting agents' rows only, and its transformers' per-token layers on the tokens that
+    exist only (``packed``: the graphs' slots in use, the real candidates; the names from the views' nonzeros),
+    gives the values every row's padded computation gives there: logits at the acting rows (teacher-forced and
+    sampled rollouts whose episodes end at different steps), the same training loss and gradients, the same
+    greedy trajectories."""
     _, env, episodes, _ = setup
     batch = episodes[:6]
     outputs = {}
-    for compact in (True, False):
+    for compact, packed in ((True, True), (True, False), (False, False)):
         agent = _agent(setup, pretrained_language=pretrained)
-        agent.compact = compact
+        agent.compact, agent.packed = compact, packed
         logits, done = [], []
         step = agent.step
 
@@ -292,14 +294,16 @@ def test_acting_rows_only_equal_every_row(setup, pretrained) -> None:
         agent.eval()
         with torch.no_grad():
             paths = [t.path for t in agent.run(env, batch)]
-        outputs[compact] = (paths, logits, done, loss.detach(), grads)
-    (p1, l1, d1, loss1, g1), (p0, l0, d0, loss0, g0) = outputs[True], outputs[False]
-    assert p1 == p0 and len(l1) == len(l0) and all((a == b).all() for a, b in zip(d1, d0))
-    assert sum(d.sum() for d in d1) > 6  # rows finish at different steps
-    for a, b, d in zip(l1, l0, d1):
-        assert torch.allclose(a[~d], b[~d], atol=1e-5)
-        assert (a[d] == -1e9).all()
-    assert torch.allclose(loss1, loss0, atol=1e-5) and torch.allclose(g1, g0, atol=1e-5)
+        outputs[compact, packed] = (paths, logits, done, loss.detach(), grads)
+    p0, l0, d0, loss0, g0 = outputs[False, False]
+    for fast in ((True, True), (True, False)):
+        p1, l1, d1, loss1, g1 = outputs[fast]
+        assert p1 == p0 and len(l1) == len(l0) and all((a == b).all() for a, b in zip(d1, d0))
+        assert sum(d.sum() for d in d1) > 6  # rows finish at different steps
+        for a, b, d in zip(l1, l0, d1):
+            assert torch.allclose(a[~d], b[~d], atol=1e-5)
+            assert (a[d] == -1e9).all()
+        assert torch.allclose(loss1, loss0, atol=1e-5) and torch.allclose(g1, g0, atol=1e-5)
 
 
 def test_greedy_episodes_end_at_the_visited_node_with_the_best_stop_probability(setup) -> None:

@@ -538,6 +538,8 @@ class LearnedAgent(Agent):
         self.loc = LocalisationHead(h)
         self.ctx = self.ctx_mask = self.summary = self.relevance = None
         self.channel_mask: np.ndarray | None = None
+        #: The last :meth:`_encode`'s nonzeros (row, channel, value) and candidate view rows.
+        self.encoded: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
         self.build(h)
 
     def build(self, h: int) -> None:
@@ -624,7 +626,9 @@ class LearnedAgent(Agent):
     ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
         """Views ``[36 n, H]`` and candidates ``[C, H]`` of ``n`` panoramas given by their nonzeros
         (rows ``36 p + view`` of panorama ``p``) and candidate views ``[n, K]`` (-1 padding) with angles
-        ``[n, K, 4]``; ``episode [n]``: each panorama's episode (default ``p mod B``: panoramas ``t B + b``)."""
+        ``[n, K, 4]``; ``episode [n]``: each panorama's episode (default ``p mod B``: panoramas ``t B + b``).
+        Keeps what it read as ``encoded``: the nonzeros (channel mask applied) and each candidate's view row
+        (-1 padding), for an agent that projects the same features again (the graph transformer's names)."""
         if not self.config.use_vision:
             sparse = (sparse[0][:0], sparse[1][:0], sparse[2][:0])
         if episode is None:
@@ -633,6 +637,7 @@ class LearnedAgent(Agent):
             row, col, val = sparse
             sparse = (row, col, val * self.channel_mask[episode[row // 36], col])  # float32 both
         cand_rows = np.where(cand_view >= 0, np.arange(n)[:, None] * 36 + cand_view, -1).reshape(-1)
+        self.encoded = (sparse, cand_rows)
         return fused_encode(
             self.views.proj[0], self.cands.proj[0], sparse, n * 36, cand_rows, angle4.reshape(-1, 4),
             self.grounding, self.relevance, np.repeat(episode, 36),

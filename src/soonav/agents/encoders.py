@@ -216,6 +216,22 @@ def bag_weight(layer: nn.Linear, stop: int) -> torch.Tensor:
     return held[1]
 
 
+def bag_is_faster(nonzeros: int, rows: int, d: int, weight: torch.Tensor) -> bool:
+    """Whether a bag over ``nonzeros`` of ``rows x d`` features beats the dense product with ``weight``: at most
+    :data:`DENSE_ABOVE` of the entries (:data:`DENSE_ABOVE_NO_GRAD` outside autograd)."""
+    dense_above = DENSE_ABOVE if torch.is_grad_enabled() and weight.requires_grad else DENSE_ABOVE_NO_GRAD
+    return nonzeros <= dense_above * rows * d
+
+
+def densify(
+    row: np.ndarray, index: torch.Tensor, weights: torch.Tensor, rows: int, d: int, like: torch.Tensor
+) -> torch.Tensor:  # fmt: skip
+    """The ``[rows, d]`` features given by their nonzeros (``row``, channels ``index``, values ``weights``)."""
+    dense = torch.zeros(rows, d, device=like.device, dtype=like.dtype)
+    dense[torch.from_numpy(row).to(like.device), index] = weights.to(like.dtype)
+    return dense
+
+
 def sparse_product(
     layer: nn.Linear,
     d: int,
@@ -230,11 +246,8 @@ def sparse_product(
     with per-sample weights, or one dense product when the nonzeros are more than :data:`DENSE_ABOVE` of the
     entries (:data:`DENSE_ABOVE_NO_GRAD` outside autograd). ``[rows, H]``."""
     weight = layer.weight
-    dense_above = DENSE_ABOVE if torch.is_grad_enabled() and weight.requires_grad else DENSE_ABOVE_NO_GRAD
-    if len(weights) > dense_above * rows * d:
-        dense = torch.zeros(rows, d, device=weight.device, dtype=weight.dtype)
-        dense[torch.from_numpy(row).to(weight.device), index] = weights.to(weight.dtype)
-        return dense @ weight[:, :d].t()
+    if not bag_is_faster(len(weights), rows, d, weight):
+        return densify(row, index, weights, rows, d, weight) @ weight[:, :d].t()
     # contiguous weight: the fast bag kernel
     return F.embedding_bag(
         index, bag_weight(layer, d), offsets, mode="sum", per_sample_weights=weights.to(weight.dtype)

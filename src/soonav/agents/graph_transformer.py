@@ -34,7 +34,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from soonav.agents.base import LearnedAgent, StepOutput, scatter_rows
-from soonav.agents.encoders import CandidateEncoder, WordGrounding
+from soonav.agents.encoders import CandidateEncoder, WordGrounding, bag_is_faster, densify
 from soonav.agents.fast_ops import Dropout
 from soonav.agents.gbe import candidate_positions
 from soonav.agents.graph_planner import GraphMemory
@@ -101,6 +101,30 @@ class ExploredPaths:
         return self.metres[:, :n, :n], self.hops[:, :n, :n]
 
 
+class Packing:
+    """The tokens of a padded ``[R, Q]`` layout that exist (``mask``, row-major), as one ``[T, ...]`` block:
+    per-token layers (projections, feed-forward, norms) run on the ``T`` tokens only, attention on the padded
+    layout (:meth:`pad`; the missing keys are masked, so the tokens' values are the padded computation's)."""
+
+    def __init__(self, mask: np.ndarray, device: torch.device):
+        self.shape = mask.shape
+        self.index = torch.from_numpy(np.flatnonzero(mask)).to(device)
+        counts = mask.sum(1)
+        self.first = torch.from_numpy(np.cumsum(counts) - counts).to(
+            device
+        )  # each row's first token (all rows have one)
+        self.mask = torch.from_numpy(mask).to(device)
+
+    def pack(self, x: torch.Tensor) -> torch.Tensor:
+        """``x [R, Q, ...]`` -> the tokens ``[T, ...]``."""
+        return x.reshape(self.shape[0] * self.shape[1], *x.shape[2:])[self.index]
+
+    def pad(self, x: torch.Tensor) -> torch.Tensor:
+        """The tokens ``x [T, ...]`` -> ``[R, Q, ...]`` (zeros where there is no token)."""
+        out = x.new_zeros(self.shape[0] * self.shape[1], *x.shape[1:]).index_copy(0, self.index, x)
+        return out.view(*self.shape, *x.shape[1:])
+
+
 class Attention(nn.Module):
     """Multi-head attention with an additive bias ``[B, heads, Q, K]`` (or a key mask ``[B, K]``)."""
 
@@ -111,10 +135,16 @@ class Attention(nn.Module):
         self.kv = nn.Linear(hidden, 2 * hidden)
         self.out = nn.Linear(hidden, hidden)
 
-    def keys_values(self, memory: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per-head keys and values ``[B, heads, M, H / heads]`` of ``memory [B, M, H]`` (cacheable)."""
-        b, _, h = memory.shape
-        k, v = self.kv(memory).view(b, -1, self.heads, 2 * h // self.heads).transpose(1, 2).chunk(2, dim=3)
+    def keys_values(
+        self, memory: torch.Tensor, packing: Packing | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+        """Per-head keys and values ``[B, heads, M, H / heads]`` of ``memory [B, M, H]`` (cacheable), or of the
+        tokens ``memory [T, H]`` of ``packing``'s layout (zeros where there is none)."""
+        kv = self.kv(memory)
+        if packing is not None:
+            kv = packing.pad(kv)
+        b, _, h2 = kv.shape
+        k, v = kv.view(b, -1, self.heads, h2 // self.heads).transpose(1, 2).chunk(2, dim=3)
         return k, v
 
     def forward(
@@ -123,17 +153,23 @@ class Attention(nn.Module):
         memory: torch.Tensor | tuple[torch.Tensor, torch.Tensor],
         bias: torch.Tensor | None = None,
         keys: torch.Tensor | None = None,
+        packing: Packing | None = None,
     ) -> torch.Tensor:
-        """Attend from ``x [B, Q, H]`` over ``memory [B, M, H]`` (or its :meth:`keys_values`)."""
-        b, q_len, h = x.shape
-        q = self.q(x).view(b, q_len, self.heads, h // self.heads).transpose(1, 2)
+        """Attend from ``x [B, Q, H]`` (or ``packing``'s tokens ``[T, H]``: the output is its tokens' too) over
+        ``memory [B, M, H]`` (or its :meth:`keys_values`)."""
+        q = self.q(x)
+        if packing is not None:
+            q = packing.pad(q)
+        b, q_len, h = q.shape
+        q = q.view(b, q_len, self.heads, h // self.heads).transpose(1, 2)
         k, v = self.keys_values(memory) if isinstance(memory, torch.Tensor) else memory
         if keys is not None:
-            mask = torch.zeros(b, 1, 1, k.shape[2], dtype=x.dtype, device=x.device)
+            mask = torch.zeros(b, 1, 1, k.shape[2], dtype=q.dtype, device=q.device)
             mask = mask.masked_fill(~keys[:, None, None, :], -1e9)
             bias = mask if bias is None else bias + mask
         out = F.scaled_dot_product_attention(q, k, v, attn_mask=bias)  # no attention dropout: 5x slower on CPU
-        return self.out(out.transpose(1, 2).reshape(b, q_len, h))
+        out = out.transpose(1, 2).reshape(b, q_len, h)
+        return self.out(out if packing is None else packing.pack(out))
 
 
 class CrossLayer(nn.Module):
@@ -150,12 +186,16 @@ class CrossLayer(nn.Module):
 
     def forward(
         self, x: torch.Tensor, bias: torch.Tensor | None, keys: torch.Tensor | None,
-        ctx: torch.Tensor | tuple[torch.Tensor, torch.Tensor], ctx_mask: torch.Tensor, context: torch.Tensor | None = None,
+        ctx: torch.Tensor | tuple[torch.Tensor, torch.Tensor], ctx_mask: torch.Tensor,
+        context: torch.Tensor | tuple[torch.Tensor, torch.Tensor] | None = None, packing: Packing | None = None,
     ) -> torch.Tensor:  # fmt: skip
-        """``x [B, Q, H]`` attends over itself (or ``context [B, M, H]`` whose first Q rows are ``x``; ``keys``
-        masks them, ``bias`` adds to the scores) and over the words ``ctx`` (or their cached keys and values)."""
-        x = self.norms[0](x + self.own(x, x if context is None else context, bias, keys))
-        x = self.norms[1](x + self.cross(x, ctx, keys=ctx_mask))
+        """``x [B, Q, H]`` attends over itself (or ``context [B, M, H]`` whose first Q rows are ``x``, or its
+        keys and values; ``keys`` masks them, ``bias`` adds to the scores) and over the words ``ctx`` (or their
+        cached keys and values). With ``packing``, ``x [T, H]`` is its layout's tokens (so is the output)."""
+        if context is None:
+            context = x if packing is None else self.own.keys_values(x, packing)
+        x = self.norms[0](x + self.own(x, context, bias, keys, packing))
+        x = self.norms[1](x + self.cross(x, ctx, keys=ctx_mask, packing=packing))
         return self.norms[2](x + self.drop(self.ffn(x)))
 
 
@@ -193,6 +233,11 @@ class GraphTransformer(LearnedAgent):
     #: Whether a step computes the acting agents' rows only (a finished episode's later steps are half the
     #: rows of a training batch's rollouts); False computes every row, the same values where they act.
     compact = True
+    #: Whether the transformers' per-token layers run on the tokens that exist only (:class:`Packing`: the
+    #: explored nodes of each graph, the real candidates; on fao-reverie a third of the graph's padded slots
+    #: and more than half of the candidates' are padding) and the names read the views' nonzeros; False runs
+    #: them on the padded layouts, the same values.
+    packed = True
 
     def __init__(
         self,
@@ -284,6 +329,7 @@ class GraphTransformer(LearnedAgent):
         self.memory = GraphMemory(len(episodes), self.config.hidden, self.device)
         self.paths = ExploredPaths(len(episodes))
         self.words: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+        self.words_at: tuple[bytes, list[tuple[torch.Tensor, torch.Tensor]]] | None = None
         self.table: torch.Tensor | None = None
 
     def word_keys(self, rows: np.ndarray) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -294,8 +340,11 @@ class GraphTransformer(LearnedAgent):
             self.words = [layer.cross.keys_values(self.ctx) for layer in layers]
         if len(rows) == len(self.ctx):
             return self.words
-        at = torch.from_numpy(rows).to(self.device)
-        return [(k[at], v[at]) for k, v in self.words]
+        key = rows.tobytes()  # the acting rows change only when an episode ends: gather once per set
+        if self.words_at is None or self.words_at[0] != key:
+            at = torch.from_numpy(rows).to(self.device)
+            self.words_at = (key, [(k[at], v[at]) for k, v in self.words])
+        return self.words_at[1]
 
     # --- one decision ---------------------------------------------------------------------------
     def perceive(self, obs: Observation, rows: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
@@ -307,6 +356,19 @@ class GraphTransformer(LearnedAgent):
                 self.table = self.name_proj(self.names)  # [D, H]: each channel's name in the model's space
             table = self.table
             d = self.feature_dim
+            if self.packed:  # from the nonzeros the encoder read: a candidate's features are its view's
+                assert self.encoded is not None
+                (row, col, val), cand_rows = self.encoded
+                n, dev = 36 * len(rows), self.device
+                index, weights = torch.from_numpy(col).to(dev), torch.from_numpy(val).to(dev)
+                if bag_is_faster(len(val), n, d, table):
+                    offsets = torch.from_numpy(np.searchsorted(row, np.arange(n))).to(dev)
+                    pre = F.embedding_bag(index, table, offsets, mode="sum", per_sample_weights=weights)
+                else:
+                    pre = densify(row, index, weights, n, d, table) @ table
+                named = torch.tanh(torch.cat([pre, pre.new_zeros(1, pre.shape[1])]))  # padding: the zero row
+                at = torch.from_numpy(np.where(cand_rows >= 0, cand_rows, n)).to(dev)
+                return views + named[:n].view(views.shape), cands + named[at].view(cands.shape)
             pano = torch.from_numpy(self.masked_features(obs.pano)[rows]).to(self.device)
             feats = self.masked_features(np.ascontiguousarray(obs.cand_feature[:, :, :d]))[rows]
             feats = torch.from_numpy(feats).to(self.device)
@@ -358,10 +420,17 @@ class GraphTransformer(LearnedAgent):
             x = torch.cat([(self.stop_token + nodes[mine, current])[:, None], nodes], dim=1)  # [R, 1 + N, H]
             keys = torch.cat([torch.ones(r, 1, dtype=torch.bool, device=dev), valid], dim=1)
             bias = self.graph_bias(metres, hops)
+            packing = None
+            if self.packed:  # the STOP token and each graph's slots in use (a prefix of the row)
+                packing = Packing(np.arange(n + 1)[None, :] <= mem.sizes[rows, None], dev)
+                x = packing.pack(x)
             for layer, layer_words in zip(self.global_layers, words[1:]):
-                x = layer(x, bias, keys, layer_words, ctx_mask)
-            global_logits = self.global_score(x).squeeze(2)
-            both = torch.cat([x[:, 0], local_state], dim=1)
+                x = layer(x, bias, keys, layer_words, ctx_mask, packing=packing)
+            if packing is None:
+                global_logits, stop_state = self.global_score(x).squeeze(2), x[:, 0]
+            else:
+                global_logits, stop_state = packing.pad(self.global_score(x).squeeze(1)), x[packing.first]
+            both = torch.cat([stop_state, local_state], dim=1)
             lam = torch.sigmoid(self.gate(both))
             logits = lam * global_logits + (1.0 - lam) * local_logits
             state = torch.tanh(self.fuse_state(both))
@@ -384,18 +453,23 @@ class GraphTransformer(LearnedAgent):
         r, dev = len(rows), self.device
         special = self.local_tokens.expand(r, -1, -1)
         x = torch.cat([special, cands + self.local_kind.weight[0]], dim=1)
-        context = torch.cat([x, views + self.local_kind.weight[1]], dim=1)
-        keys = torch.cat(
-            [
-                torch.ones(r, 2, dtype=torch.bool, device=dev),
-                torch.from_numpy(obs.cand_mask[rows]).to(dev),
-                torch.ones(r, 36, dtype=torch.bool, device=dev),
-            ],
-            dim=1,
-        )
-        x = self.local_layer(x, None, keys, words, ctx_mask, context)
-        scores = self.local_score(x).squeeze(2)
-        self.local_state = x[:, 0]
+        seen = views + self.local_kind.weight[1]
+        real = np.concatenate([np.ones((r, 2), dtype=bool), obs.cand_mask[rows]], axis=1)  # [R, 2 + K]
+        keys = torch.cat([torch.from_numpy(real).to(dev), torch.ones(r, 36, dtype=torch.bool, device=dev)], dim=1)
+        layer = self.local_layer
+        if not self.packed:
+            x = layer(x, None, keys, words, ctx_mask, torch.cat([x, seen], dim=1))
+            scores = self.local_score(x).squeeze(2)
+            self.local_state = x[:, 0]
+        else:  # the real candidates' tokens only; the views are keys and values
+            packing = Packing(real, dev)
+            x = packing.pack(x)
+            k, v = layer.own.keys_values(x, packing)
+            seen_k, seen_v = layer.own.keys_values(seen)
+            context = (torch.cat([k, seen_k], dim=2), torch.cat([v, seen_v], dim=2))
+            x = layer(x, None, keys, words, ctx_mask, context, packing)
+            scores = packing.pad(self.local_score(x).squeeze(1))
+            self.local_state = x[packing.first]
         return scores[:, :2], scores[:, 2:]
 
     def graph_bias(self, metres: np.ndarray, hops: np.ndarray) -> torch.Tensor:
