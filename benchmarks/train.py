@@ -15,6 +15,8 @@ alternating runs on the same machine, and the ratio is of their medians.
         [--data fao-reverie]                  # real houses (longer episodes, bigger graphs; needs SOONAV_DATA)
         [--warmup 15]                         # untimed iterations first (real houses: they load the scans)
         [--ranks 2]                           # data parallel instead: N torchrun ranks of batch/N episodes each
+        [--texts-first]                       # encode every training instruction's MiniLM tokens before timing: the
+                                              # steady state of a run past its first pass over the texts
                                               # against one process of the whole batch (same code, same episodes
                                               # per update; the 6a83043 reference is not run)
 """
@@ -37,6 +39,7 @@ from pathlib import Path
 import torch
 
 from soonav.agents import AGENTS, channel_words, language, learns
+from soonav.agents.text import instruction_text
 from soonav.config import RunConfig, apply_overrides
 
 REFERENCE = Path(__file__).resolve().parent  # holds the ``reference`` package (the agents at 6a83043)
@@ -65,8 +68,10 @@ def measure(
     warmup: int = 2,
     weights: str = "",
     data: str = "fao-synth",
+    texts_first: bool = False,
 ) -> dict:
-    """Episodes per second of ``agent`` (or its 6a83043 reference) training on ``data``, and peak RSS."""
+    """Episodes per second of ``agent`` (or its 6a83043 reference) training on ``data``, and peak RSS;
+    ``texts_first``: the agent's pretrained text encoder (if it has one) has every training instruction cached."""
     from soonav.training.checkpoint import load_checkpoint
     from soonav.training.trainer import Trainer, make_optimizer
 
@@ -91,6 +96,9 @@ def measure(
         trainer.model = trainer.agent
         trainer.optimizer = make_optimizer(list(trainer.agent.parameters()), cfg)
     trainer.run_dir.mkdir(parents=True, exist_ok=True)
+    text = getattr(trainer.agent, "text", None)
+    if texts_first and text is not None:  # the per-text cache a run holds once it has seen each instruction
+        text.tokens(sorted({instruction_text(ep, cfg.agent.granularity) for ep in trainer.train_episodes}, key=len))
     for _ in range(warmup):
         trainer.train_step()
     start = time.perf_counter()
@@ -129,6 +137,7 @@ def run_one(agent: str, reference: bool, args: argparse.Namespace, ranks: int = 
         args.data,
         "--warmup",
         str(args.warmup),
+        *(["--texts-first"] if args.texts_first else []),
         "--set",
         *args.overrides,
     ]
@@ -155,13 +164,17 @@ def main() -> None:
         "the scans' features, e.g. 15 at batch 64 times the steady state)",
     )  # fmt: skip
     parser.add_argument("--ranks", type=int, default=1, help="time N data-parallel ranks against one process")
+    parser.add_argument(
+        "--texts-first", action="store_true", help="encode every training instruction's pretrained-language tokens "
+        "before timing (a run's cache after its first pass over the texts; the graph transformer's MiniLM)",
+    )  # fmt: skip
     parser.add_argument("--one", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--reference", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         torch.manual_seed(0)
         result = measure(args.one, args.iterations, args.batch, args.threads, args.reference, args.overrides,
-                         warmup=args.warmup, weights=args.weights, data=args.data)  # fmt: skip
+                         warmup=args.warmup, weights=args.weights, data=args.data, texts_first=args.texts_first)  # fmt: skip
         if int(os.environ.get("RANK", "0")) == 0:
             print(json.dumps(result))
         return
