@@ -110,10 +110,8 @@ class Packing:
         self.shape = mask.shape
         self.index = torch.from_numpy(np.flatnonzero(mask)).to(device)
         counts = mask.sum(1)
-        self.first = torch.from_numpy(np.cumsum(counts) - counts).to(
-            device
-        )  # each row's first token (all rows have one)
-        self.mask = torch.from_numpy(mask).to(device)
+        #: Each row's first token in the block (every row has one: its STOP).
+        self.first = torch.from_numpy(np.cumsum(counts) - counts).to(device)
 
     def pack(self, x: torch.Tensor) -> torch.Tensor:
         """``x [R, Q, ...]`` -> the tokens ``[T, ...]``."""
