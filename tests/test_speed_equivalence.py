@@ -514,8 +514,9 @@ def test_dropout_masks_keep_one_minus_p_scaled_and_follow_torchs_seed() -> None:
 @pytest.mark.parametrize("dense_product", [False, True])
 def test_speakers_sparse_panoramas_equal_the_dense_encoding(setup, dense_product: bool, monkeypatch) -> None:
     """The speaker reads a walk's panoramas as their nonzeros: the same panoramas as the environment's along
-    the path (zeros after an episode ended) and the same memory, state and gradients as the dense layers over
-    ``squash`` of the dense panoramas."""
+    the path (zeros after an episode ended) and the same memory where the paths are (each step computes the paths
+    still on it), state, instruction log-probabilities and gradients as the dense layers over ``squash`` of the
+    dense panoramas stepped over every path."""
     from soonav.agents import encoders
     from soonav.agents.speaker import SpeakerModel, reference_inputs, squash, walk
     from soonav.scenes import geometry
@@ -559,10 +560,15 @@ def test_speakers_sparse_panoramas_equal_the_dense_encoding(setup, dense_product
         return torch.cat([torch.stack(states, 1), obj.unsqueeze(1)], 1), h + obj
 
     want_memory, want_init = dense_encode(path)
-    assert mask.shape == want_memory.shape[:2] and mask[:, -1].all()
-    assert torch.allclose(memory, want_memory, atol=TOL) and torch.allclose(init, want_init, atol=TOL)
-    got = torch.autograd.grad(memory.sum() + init.sum(), model.view[0].weight)[0]
-    want = torch.autograd.grad(want_memory.sum() + want_init.sum(), model.view[0].weight)[0]
+    assert mask.shape == want_memory.shape[:2] and mask[:, -1].all() and not mask.all()
+    # the slots past a path's end are masked in the decoder's attention: equal where the paths are
+    assert torch.allclose(memory[mask], want_memory[mask], atol=TOL) and torch.allclose(init, want_init, atol=TOL)
+    tokens = torch.from_numpy(vocab.batch([ep.instruction for ep in batch], 20))
+    got_logp = model.decoder.log_probs(memory, mask, init, tokens)
+    want_logp = model.decoder.log_probs(want_memory, mask, want_init, tokens)
+    assert torch.allclose(got_logp, want_logp, atol=TOL) and got_logp.abs().sum() > 0
+    got = torch.autograd.grad(memory[mask].sum() + init.sum() + got_logp.sum(), model.view[0].weight)[0]
+    want = torch.autograd.grad(want_memory[mask].sum() + want_init.sum() + want_logp.sum(), model.view[0].weight)[0]
     assert torch.allclose(got, want, atol=TOL) and got.abs().sum() > 0
 
 

@@ -193,12 +193,20 @@ class SpeakerModel(nn.Module):
         h = views.new_zeros(b, views.shape[3])
         c = torch.zeros_like(h)
         states = []
-        # per-step slices by unbind, not x[t]: one backward node for all steps (see Follower.replay)
-        for view, act, m in zip(views.unbind(0), acts.unbind(0), path.mask[..., None].unbind(0)):
-            attended = self.attn(h, view)[0]
-            h2, c2 = self.cell(torch.cat([attended, act], 1), (h, c))
-            h, c = torch.where(m, h2, h), torch.where(m, c2, c)
-            states.append(h2)
+        # per-step slices by unbind, not x[t]: one backward node for all steps (see Follower.replay); each step
+        # computes the paths still on it (a path's steps are a prefix); an ended path's state is carried, and its
+        # later memory slots, masked in the decoder's attention, hold it
+        on_path = [np.flatnonzero(m) for m in path.mask.cpu().numpy()]
+        for view, act, on in zip(views.unbind(0), acts.unbind(0), on_path):
+            if len(on) == b:
+                attended = self.attn(h, view)[0]
+                h, c = self.cell(torch.cat([attended, act], 1), (h, c))
+            elif len(on):
+                at = torch.from_numpy(on).to(dev)
+                attended = self.attn(h[at], view[at])[0]
+                h2, c2 = self.cell(torch.cat([attended, act[at]], 1), (h[at], c[at]))
+                h, c = h.index_copy(0, at, h2), c.index_copy(0, at, c2)
+            states.append(h)
         obj = self.drop(self.object(squash(path.target)))
         memory = torch.cat([torch.stack(states, 1), obj.unsqueeze(1)], 1)
         mask = torch.cat([path.mask.t(), torch.ones(b, 1, dtype=torch.bool, device=h.device)], 1)
