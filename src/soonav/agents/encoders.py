@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
@@ -216,20 +216,28 @@ def bag_weight(layer: nn.Linear, stop: int) -> torch.Tensor:
     return held[1]
 
 
-def bag_is_faster(nonzeros: int, rows: int, d: int, weight: torch.Tensor) -> bool:
-    """Whether a bag over ``nonzeros`` of ``rows x d`` features beats the dense product with ``weight``: at most
-    :data:`DENSE_ABOVE` of the entries (:data:`DENSE_ABOVE_NO_GRAD` outside autograd)."""
-    dense_above = DENSE_ABOVE if torch.is_grad_enabled() and weight.requires_grad else DENSE_ABOVE_NO_GRAD
-    return nonzeros <= dense_above * rows * d
-
-
-def densify(
-    row: np.ndarray, index: torch.Tensor, weights: torch.Tensor, rows: int, d: int, like: torch.Tensor
-) -> torch.Tensor:  # fmt: skip
-    """The ``[rows, d]`` features given by their nonzeros (``row``, channels ``index``, values ``weights``)."""
-    dense = torch.zeros(rows, d, device=like.device, dtype=like.dtype)
-    dense[torch.from_numpy(row).to(like.device), index] = weights.to(like.dtype)
-    return dense
+def nonzeros_product(
+    table: torch.Tensor,
+    row: np.ndarray,
+    index: torch.Tensor,
+    weights: torch.Tensor,
+    offsets: torch.Tensor,
+    rows: int,
+    bag_table: Callable[[], torch.Tensor] | None = None,
+) -> torch.Tensor:
+    """``x @ table`` (``table [D, H]``) of ``rows`` feature rows given by their nonzeros (``row`` ascending,
+    channels ``index``, values ``weights``; ``offsets`` each row's first nonzero): an ``EmbeddingBag`` with
+    per-sample weights (over ``bag_table()``, the table laid out for the bag kernel, when given), or one dense
+    product when the nonzeros are more than :data:`DENSE_ABOVE` of the entries (:data:`DENSE_ABOVE_NO_GRAD`
+    outside autograd). ``[rows, H]``."""
+    d = table.shape[0]
+    dense_above = DENSE_ABOVE if torch.is_grad_enabled() and table.requires_grad else DENSE_ABOVE_NO_GRAD
+    if len(weights) > dense_above * rows * d:
+        dense = torch.zeros(rows, d, device=table.device, dtype=table.dtype)
+        dense[torch.from_numpy(row).to(table.device), index] = weights.to(table.dtype)
+        return dense @ table
+    bag = table if bag_table is None else bag_table()
+    return F.embedding_bag(index, bag, offsets, mode="sum", per_sample_weights=weights.to(table.dtype))
 
 
 def sparse_product(
@@ -241,17 +249,10 @@ def sparse_product(
     offsets: torch.Tensor,
     rows: int,
 ) -> torch.Tensor:
-    """``x @ layer.weight[:, :d].t()`` (no bias) of ``rows`` feature rows given by their nonzeros (``row``
-    ascending, channels ``index``, values ``weights``; ``offsets`` each row's first nonzero): an ``EmbeddingBag``
-    with per-sample weights, or one dense product when the nonzeros are more than :data:`DENSE_ABOVE` of the
-    entries (:data:`DENSE_ABOVE_NO_GRAD` outside autograd). ``[rows, H]``."""
-    weight = layer.weight
-    if not bag_is_faster(len(weights), rows, d, weight):
-        return densify(row, index, weights, rows, d, weight) @ weight[:, :d].t()
-    # contiguous weight: the fast bag kernel
-    return F.embedding_bag(
-        index, bag_weight(layer, d), offsets, mode="sum", per_sample_weights=weights.to(weight.dtype)
-    )
+    """``x @ layer.weight[:, :d].t()`` (no bias) of ``rows`` feature rows given by their nonzeros: a
+    :func:`nonzeros_product` whose bag reads the contiguous :func:`bag_weight`. ``[rows, H]``."""
+    table = layer.weight[:, :d].t()
+    return nonzeros_product(table, row, index, weights, offsets, rows, lambda: bag_weight(layer, d))
 
 
 def fused_encode(

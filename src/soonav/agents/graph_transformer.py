@@ -34,7 +34,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from soonav.agents.base import LearnedAgent, StepOutput, scatter_rows
-from soonav.agents.encoders import CandidateEncoder, WordGrounding, bag_is_faster, densify
+from soonav.agents.encoders import CandidateEncoder, WordGrounding, nonzeros_product
 from soonav.agents.fast_ops import Dropout
 from soonav.agents.gbe import candidate_positions
 from soonav.agents.graph_planner import GraphMemory
@@ -359,11 +359,8 @@ class GraphTransformer(LearnedAgent):
                 (row, col, val), cand_rows = self.encoded
                 n, dev = 36 * len(rows), self.device
                 index, weights = torch.from_numpy(col).to(dev), torch.from_numpy(val).to(dev)
-                if bag_is_faster(len(val), n, d, table):
-                    offsets = torch.from_numpy(np.searchsorted(row, np.arange(n))).to(dev)
-                    pre = F.embedding_bag(index, table, offsets, mode="sum", per_sample_weights=weights)
-                else:
-                    pre = densify(row, index, weights, n, d, table) @ table
+                offsets = torch.from_numpy(np.searchsorted(row, np.arange(n))).to(dev)
+                pre = nonzeros_product(table, row, index, weights, offsets, n)
                 named = torch.tanh(torch.cat([pre, pre.new_zeros(1, pre.shape[1])]))  # padding: the zero row
                 at = torch.from_numpy(np.where(cand_rows >= 0, cand_rows, n)).to(dev)
                 return views + named[:n].view(views.shape), cands + named[at].view(cands.shape)
