@@ -242,9 +242,7 @@ def from_dict(cls: type, data: dict) -> Any:
 
 def _dotlist_item(config: Any, text: str) -> str:
     """One override as OmegaConf reads it: ``a,b`` for a tuple becomes ``[a,b]``, ``none`` becomes null."""
-    if "=" not in text:
-        raise ConfigError(f"override '{text}' is not key=value")
-    dotted, value = (part.strip() for part in text.split("=", 1))
+    dotted, value = override_key(text), text.split("=", 1)[1].strip()
     target, parts = config, dotted.split(".")
     for part in parts[:-1]:
         child = getattr(target, part, None)
@@ -263,6 +261,26 @@ def _dotlist_item(config: Any, text: str) -> str:
     elif kind is str and value.lower() in ("null", "none", "true", "false") or kind is str and not value:
         value = f"'{value}'"  # a string field keeps the text as written
     return f"{dotted}={value}"
+
+
+#: Options that only greedy (evaluation) episodes read: the weights train the same whatever their value (training
+#: rollouts never read them; a run's validations do, so they decide which checkpoint a run selects, not what it
+#: learns). A recipe row that differs from another only in these scores that row's trained model with them
+#: (:mod:`soonav.training.evaluate_run`) instead of training a model of its own.
+EVALUATION_ONLY = frozenset({"agent.return_to_best_stop", "agent.greedy_travel_cost", "agent.greedy_stop_offset"})
+
+
+def override_key(text: str) -> str:
+    """The dotted key of a ``key=value`` override (a text without ``=`` is a ConfigError)."""
+    if "=" not in text:
+        raise ConfigError(f"override '{text}' is not key=value")
+    return text.split("=", 1)[0].strip()
+
+
+def split_evaluation_only(overrides: Sequence[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``overrides`` as (those that change what trains, those of :data:`EVALUATION_ONLY`), each in its order."""
+    evaluation = tuple(o for o in overrides if override_key(o) in EVALUATION_ONLY)
+    return tuple(o for o in overrides if override_key(o) not in EVALUATION_ONLY), evaluation
 
 
 def apply_overrides(config: Any, overrides: Sequence[str]) -> Any:

@@ -29,7 +29,9 @@ class Augmentation:
 
 @dataclass(frozen=True)
 class Variant:
-    """One row of a results table: an agent with config overrides."""
+    """One row of a results table: an agent with config overrides. Overrides of
+    :data:`soonav.config.EVALUATION_ONLY` train nothing: the row is the model of the row without them (its run,
+    trained once for both), scored with them."""
 
     label: str
     agent: str
@@ -296,6 +298,8 @@ GRAPH_TRANSFORMER_ABLATION = Recipe(
         Variant(
             "w/o pretrained language", "graph_transformer", ("agent.pretrained_language=false",), beyond_paper=True
         ),
+        # an evaluation-only option: the graph transformer's trained model scored without the return (no run of its own;
+        # trained apart, its runs trained exactly as the graph transformer's, every loss the same, 3 seeds)
         Variant(
             "w/o return to the best STOP", "graph_transformer", ("agent.return_to_best_stop=false",), beyond_paper=True
         ),

@@ -303,15 +303,24 @@ def reused_note(results: Sequence[RunResult]) -> str:
 
 def training_time_note(results: Sequence[RunResult]) -> str:
     """`` Training time of the runs: X h`` (or min) summed over each run's own record (across resumes and
-    sessions), saying how many runs predate the record; nothing when none has one."""
-    known = [r.run_seconds for r in results if r.run_seconds is not None]
+    sessions), saying how many runs predate the record; nothing when none has one. Rows scored on another row's
+    model trained nothing: their scoring time is told apart."""
+    trained = [r for r in results if not r.scored_only]
+    known = [r.run_seconds for r in trained if r.run_seconds is not None]
     if not known:
         return ""
     total = sum(known)
-    amount = f"{total / 3600:.1f} h" if total >= 3600 else f"{total / 60:.1f} min"
-    text = f" Training time of the runs: {amount} (each run's own, across resumes"
-    unknown = len(results) - len(known)
-    return text + (f"; {unknown} run(s) predate the record and are not in it)." if unknown else ").")
+    text = f" Training time of the runs: {_amount(total)} (each run's own, across resumes"
+    unknown = len(trained) - len(known)
+    text += f"; {unknown} run(s) predate the record and are not in it)." if unknown else ")."
+    scored = [r.run_seconds or 0.0 for r in results if r.scored_only]
+    if scored:
+        text += f" {len(scored)} of the rows' runs are another row's model scored again: no training, {_amount(sum(scored))}."
+    return text
+
+
+def _amount(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h" if seconds >= 3600 else f"{seconds / 60:.1f} min"
 
 
 def partial_note(rows: Sequence[dict], missing: Sequence[str], per_row: int) -> list[str]:
@@ -441,6 +450,7 @@ def write_report(
                     "seconds": r.seconds,
                     "run_seconds": r.run_seconds,
                     "reused": r.reused,
+                    "scored_only": r.scored_only,
                 }
                 for r in results
             ],

@@ -10,18 +10,19 @@ import os
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from soonav.agents import learns
-from soonav.config import RunConfig, apply_overrides, from_dict, to_dict
+from soonav.config import RunConfig, apply_overrides, from_dict, split_evaluation_only, to_dict
 from soonav.data import Benchmark, resolve_benchmark
 from soonav.errors import SoonavError
 from soonav.experiments.recipes import Budget, Recipe, Variant
 from soonav.io import read_json, write_text
 from soonav.training.checkpoint import load_checkpoint
+from soonav.training.evaluate_run import evaluate_run, evaluation_dir, finished_evaluation
 from soonav.training.trainer import selection_split
 
 
@@ -38,8 +39,12 @@ class RunResult:
     reused: bool = False
     bench: Benchmark | None = field(default=None, repr=False)  # the data it ran on (one per data seed)
     data_seed: int = 0
-    #: The run's own training time, across resumes and sessions (its metrics.json; None for a run that predates it).
+    #: The run's own training time, across resumes and sessions (its metrics.json; None for a run that predates it);
+    #: for a row scored on another row's model, the scoring's time.
     run_seconds: float | None = None
+    #: Whether the row trained nothing: another row's model scored with evaluation-only options (``run_dir`` is
+    #: that scoring's folder).
+    scored_only: bool = False
 
 
 def resolve_data(recipe: Recipe, data: str, budget: Budget, root: str | None = None, seed: int = 0) -> Path:
@@ -167,6 +172,9 @@ TRAINING_COST = {
 
 #: A speaker's augmented items (4,000 fao-synth items in 29-46 s), in the units of :data:`TRAINING_COST`.
 AUGMENT_COST = 0.15
+#: A trained model scored again with evaluation-only options (a run's final evaluation), in those units: a graph
+#: transformer's on fao-synth's four scored splits took 2m47s beside two training processes on the 2 cores.
+EVALUATION_COST = 0.5
 
 
 def schedule_end(costs: Sequence[float], workers: int) -> float:
@@ -297,13 +305,15 @@ def resume_or_restart(run_dir: Path) -> dict[str, bool]:
 
 @dataclass
 class Task:
-    """One job of a recipe: train a run (``config``) or write a speaker's augmented items (``augment``), after
-    the tasks named in ``needs`` (keys: a run's folder, an augmentation file)."""
+    """One job of a recipe: train a run (``config``), write a speaker's augmented items (``augment``) or score a
+    trained run's model with evaluation-only options (``evaluate``), after the tasks named in ``needs`` (keys: a run's
+    folder, an augmentation file, an evaluation's folder)."""
 
     key: str
     label: str
     config: RunConfig | None = None
     augment: tuple[str, str, int, int] | None = None  # (speaker run, benchmark, paths, seed)
+    evaluate: tuple[str, tuple[str, ...]] | None = None  # (trained run, evaluation-only overrides)
     needs: tuple[str, ...] = ()
     result: int | None = None  # index of the recipe's (variant, seed) this run is the row of
 
@@ -323,11 +333,20 @@ def task_cost(task: Task) -> float:
     """A task's expected time in the units of :data:`TRAINING_COST` (400 iterations; fewer cost their
     evaluations, as much as 400 do), less the iterations its last checkpoint already holds (a run a suite
     resumes): what a suite's ETA weighs finished and waiting tasks by."""
+    if task.evaluate is not None:
+        return EVALUATION_COST
     if task.config is None:
         return AUGMENT_COST
     iterations = task.config.train.iterations
     iterations -= min(trained_iterations(Path(task.config.out)), iterations)
     return TRAINING_COST.get(task.config.agent_name, 1.0) * max(iterations, 400) / 400
+
+
+def _evaluate_job(run_dir: str, overrides: tuple[str, ...]) -> tuple[dict, list[dict], float]:
+    """Score a trained run's model with evaluation-only options (in a worker process for ``--jobs``); returns its
+    metrics per split, no history (it trained nothing) and its seconds, as :func:`_train_job` does."""
+    splits, seconds = evaluate_run(run_dir, overrides)
+    return splits, [], seconds
 
 
 def _augment_job(speaker_dir: str, bench_dir: str, paths: int, seed: int, out: str) -> float:
@@ -404,31 +423,62 @@ def run_recipe(
             if variant.augment
             else ([], ())
         )
-        config = run_config(variant, seed, bench_dir, runs, budget, [*overrides, *extra])
+        # a row whose own overrides include evaluation-only ones is the model of the row without them, scored with
+        # them (and with the recipe's own, which win as they do in training configs)
+        trains, scores = split_evaluation_only(variant.overrides)
+        scores = scores and (*scores, *split_evaluation_only(overrides)[1])
+        config = run_config(replace(variant, overrides=trains), seed, bench_dir, runs, budget, [*overrides, *extra])
         done = _finished(Path(config.out), config)
         if done is None and (earlier := _finished_before(runs, config, seed)) is not None:
             config.out, done = str(earlier[0]), earlier[1]
+        label = f"{variant.label} (seed {seed})"
+        if scores:
+            out = evaluation_dir(config.out, scores)
+            evaluated = finished_evaluation(config.out, scores) if done is not None else None
+            if evaluated is not None:
+                results[k] = RunResult(variant, seed, out, evaluated["final"]["splits"], [], 0.0, True,
+                                       run_seconds=evaluated["seconds"], scored_only=True)  # fmt: skip
+                log(f"[{k + 1}/{len(jobs_list)}] {label}: re-used the evaluation in {out}")
+                continue
+            if not train:
+                state = "its model trained, not yet scored" if done is not None else "its model not trained"
+                log(f"[{k + 1}/{len(jobs_list)}] {label}: not finished ({state}: {out})")
+                continue
+            needs: tuple[str, ...] = ()
+            if done is None:
+                if not any(t.key == config.out for t in pending):
+                    pending += [t for t in stages if t.key not in {p.key for p in pending}]
+                    pending.append(Task(config.out, f"the model {label} is scored on", config=config,
+                                        needs=tuple(t.key for t in stages[-1:])))  # fmt: skip
+                needs = (config.out,)
+            pending.append(Task(str(out), label, evaluate=(config.out, tuple(scores)), needs=needs, result=k))
+            continue
         if done is not None:
             results[k] = RunResult(
                 variant, seed, Path(config.out), done["final"]["splits"], done.get("history", []), 0.0, True,
                 run_seconds=done.get("seconds"),
             )  # fmt: skip
-            log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): re-used the finished run in {config.out}")
+            log(f"[{k + 1}/{len(jobs_list)}] {label}: re-used the finished run in {config.out}")
             continue
         if not train:
             at = trained_iterations(Path(config.out))
             state = f"at iteration {at} of {config.train.iterations}" if at else "not started"
-            log(f"[{k + 1}/{len(jobs_list)}] {variant.label} (seed {seed}): not finished ({state}: {config.out})")
+            log(f"[{k + 1}/{len(jobs_list)}] {label}: not finished ({state}: {config.out})")
             continue
         known = {t.key for t in pending}
         pending += [t for t in stages if t.key not in known]  # two rows on one speaker share its tasks
+        if (queued := next((t for t in pending if t.key == config.out), None)) is not None:
+            queued.label, queued.result = label, k  # a run an earlier row is scored on: this row is its own
+            continue
         needs = tuple(t.key for t in stages[-1:])
-        pending.append(Task(config.out, f"{variant.label} (seed {seed})", config=config, needs=needs, result=k))
-    # what unblocks others first, then the runs longest first (several workers: the order that ends first)
+        pending.append(Task(config.out, label, config=config, needs=needs, result=k))
+    # what unblocks others first, then the runs longest first (several workers: the order that ends first), then the
+    # scores of trained models
+    scoring = [t for t in pending if t.evaluate is not None]
     first = [t for t in pending if t.result is None]
-    rows = [t for t in pending if t.result is not None]
+    rows = [t for t in pending if t.result is not None and t.evaluate is None]
     rows = [rows[i] for i in training_order([jobs_list[t.result][0].agent for t in rows], jobs)]
-    order = first + rows
+    order = first + rows + scoring
     started = time.perf_counter()
     costs = {t.key: task_cost(t) for t in order}  # before any trains: a resumed run costs what it has left
     total_cost, done_cost = sum(costs.values()), 0.0
@@ -437,12 +487,11 @@ def run_recipe(
         nonlocal done_cost
         seconds = outcome if isinstance(outcome, float) else outcome[2]
         if task.result is not None:
-            assert task.config is not None and isinstance(outcome, tuple)
+            assert isinstance(outcome, tuple)
             variant, seed = jobs_list[task.result]
-            own = read_json(Path(task.config.out) / "metrics.json").get("seconds")
-            results[task.result] = RunResult(
-                variant, seed, Path(task.config.out), outcome[0], outcome[1], seconds, run_seconds=own
-            )
+            own = read_json(Path(task.key) / "metrics.json").get("seconds")  # a run's folder, or an evaluation's
+            results[task.result] = RunResult(variant, seed, Path(task.key), outcome[0], outcome[1], seconds,
+                                             run_seconds=own, scored_only=task.evaluate is not None)  # fmt: skip
         elapsed = time.perf_counter() - started
         done_cost += costs[task.key]  # the rate so far, in expected-time units: a speaker stage says little of a run
         log(f"[{n}/{len(order)}] finished {task.label} in {_minutes(seconds)}  (elapsed {_minutes(elapsed)}, "
@@ -459,6 +508,9 @@ def run_recipe(
             t0 = time.perf_counter()
             if task.augment:
                 finished(task, _augment_job(*task.augment, task.key), n)
+                continue
+            if task.evaluate:
+                finished(task, _evaluate_job(*task.evaluate), n)
                 continue
             assert task.config is not None
             trainer = Trainer(task.config, bench=bench, **resume_or_restart(Path(task.config.out)))
@@ -483,6 +535,8 @@ def run_recipe(
                     waiting.remove(task)
                     if task.augment:
                         running[pool.submit(_augment_job, *task.augment, task.key)] = task
+                    elif task.evaluate:
+                        running[pool.submit(_evaluate_job, *task.evaluate)] = task
                     else:
                         assert task.config is not None
                         running[pool.submit(_train_job, to_dict(task.config), True)] = task
