@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import os
+import signal
 import socket
+import time
 from pathlib import Path
 
 import pytest
@@ -22,7 +24,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _rank(rank: int, port: int, bench: str, out: str, agent: str) -> None:
+def _environment(rank: int, port: int) -> None:
     os.environ.update(
         {
             "RANK": str(rank),
@@ -32,6 +34,10 @@ def _rank(rank: int, port: int, bench: str, out: str, agent: str) -> None:
             "MASTER_PORT": str(port),
         }
     )
+
+
+def _rank(rank: int, port: int, bench: str, out: str, agent: str) -> None:
+    _environment(rank, port)
     from soonav.config import RunConfig, apply_overrides
     from soonav.training import distributed
     from soonav.training.trainer import Trainer
@@ -72,3 +78,50 @@ def test_two_ranks_end_with_identical_parameters(agent: str, tmp_path: Path) -> 
     initial = torch.load(out / "checkpoints" / "last.pt", weights_only=True)
     assert initial["step"] == 3
     assert (out / "metrics.json").exists() and (out / "predictions" / "val_unseen_house.json").exists()
+
+
+def _signalled_rank(rank: int, port: int, bench: str, out: str) -> None:
+    """Rank 1 alone gets a SIGTERM during iteration 2 of 6; each rank records where it stopped and how."""
+    _environment(rank, port)
+    from soonav.config import RunConfig, apply_overrides
+    from soonav.training import distributed
+    from soonav.training.interrupt import StopRequested
+    from soonav.training.trainer import Trainer
+
+    items = ["train.iterations=6", "train.batch_size=3", "train.eval_every=0", "train.checkpoint_every=100",
+             "train.checkpoint_minutes=0", "train.progress=false", "train.tensorboard=false", "agent.hidden=32",
+             "env.max_steps=8"]  # fmt: skip
+    trainer = Trainer(apply_overrides(RunConfig(agent_name="gbe", data=bench, out=out), items))
+    step = trainer.train_step
+
+    def signalled() -> dict:
+        logs = step()
+        if rank == 1 and trainer.step == 2:
+            os.kill(os.getpid(), signal.SIGTERM)  # handled after this iteration, on this rank only
+        return logs
+
+    trainer.train_step = signalled
+    try:
+        trainer.fit()
+        code = 0
+    except StopRequested as stop:
+        code = int(stop.code)
+    (Path(out) / f"stopped_rank{rank}").write_text(f"{trainer.step} {code}")
+    distributed.shutdown(trainer.dist)
+
+
+def test_a_signal_to_one_rank_stops_every_rank_at_that_iteration_with_its_checkpoint(tmp_path: Path) -> None:
+    bench = write_tiny_benchmark(tmp_path / "bench")
+    out = tmp_path / "run"
+    out.mkdir()
+    ranks = mp.spawn(_signalled_rank, args=(_free_port(), str(bench), str(out)), nprocs=WORLD, join=False)
+    deadline = time.monotonic() + 180
+    while not ranks.join(timeout=5):
+        if time.monotonic() > deadline:  # a rank left waiting in a collective: fail, do not hang the suite
+            for process in ranks.processes:
+                process.kill()
+            pytest.fail("the ranks did not stop together: one was left waiting on the other")
+    told = [(out / f"stopped_rank{r}").read_text().split() for r in range(WORLD)]
+    assert told == [["2", str(128 + signal.SIGTERM)]] * WORLD  # both left after iteration 2, neither waits on the other
+    assert torch.load(out / "checkpoints" / "last.pt", weights_only=True)["step"] == 2  # rank 0 kept it
+    assert not (out / "DONE").exists()

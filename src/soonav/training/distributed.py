@@ -80,6 +80,15 @@ def gather(values: list[T], info: DistInfo) -> list[T]:
     return [v for part in parts for v in part]
 
 
+def any_rank(flag: bool, info: DistInfo) -> bool:
+    """Whether ``flag`` is set on any rank (every rank gets the same answer; ``flag`` itself on one process)."""
+    if not info.active:
+        return flag
+    value = torch.tensor([int(flag)], device=info.device)
+    dist.all_reduce(value, op=dist.ReduceOp.MAX)
+    return bool(value.item())
+
+
 def barrier(info: DistInfo) -> None:
     """Wait for every rank."""
     if info.active:

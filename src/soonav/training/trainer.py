@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import time
 from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
@@ -426,13 +427,14 @@ class Trainer:
         started, done_eps, training_s = time.perf_counter(), 0, 0.0  # training_s: in train_step only
         self.clock = started
         saved = started  # when last.pt was last written
-        # several ranks could stop at different iterations and leave the others waiting in a collective: there a
-        # signal acts as it always did (the timed checkpoints still bound the loss)
-        with GracefulStop() if self.dist.world == 1 else GracefulStop(signums=()) as stop:
+        # under torchrun the ranks agree after each iteration: a signal to any of them (torchrun passes one on to
+        # all) stops every rank at that same iteration, none left waiting in a collective
+        with GracefulStop() as stop:
             while self.step < t.iterations:
                 stepped = time.perf_counter()
                 logs = self.train_step()
                 training_s += time.perf_counter() - stepped
+                stopping = distributed.any_rank(stop.requested, self.dist)
                 done_eps += t.batch_size * self.dist.world
                 # the run's rate (validations and checkpoints included) and the training steps' own
                 logs["episodes_per_s"] = done_eps / max(time.perf_counter() - started, 1e-9)
@@ -447,21 +449,24 @@ class Trainer:
                     self._evaluate_and_keep_best()
                 due = t.checkpoint_every > 0 and self.step % t.checkpoint_every == 0
                 late = t.checkpoint_minutes > 0 and time.perf_counter() - saved >= 60.0 * t.checkpoint_minutes
-                if due or late or stop.requested:
+                if due or late or stopping:
                     self.save("last")
                     saved = time.perf_counter()
                 if t.keep_every > 0 and self.step % t.keep_every == 0:
                     self.save(f"iter_{self.step}")
-                if stop.requested:
+                if stopping:
                     bar.close()
-                    print(
-                        f"{self.run_dir}: stopped by signal {stop.signum} at iteration {self.step} of "
-                        f"{t.iterations}; checkpoints/last.pt holds it (--resume continues)", flush=True,
-                    )  # fmt: skip
+                    signum = stop.signum or signal.SIGTERM  # a rank told by another: as if signalled itself
+                    if self.dist.main:
+                        print(
+                            f"{self.run_dir}: stopped by signal {signum} at iteration {self.step} of "
+                            f"{t.iterations}; checkpoints/last.pt holds it (--resume continues)", flush=True,
+                        )  # fmt: skip
                     if self.writer is not None:
                         self.writer.close()
+                    distributed.barrier(self.dist)  # rank 0's last.pt is written before any rank leaves
                     self.lock.release()
-                    raise StopRequested(stop.signum)
+                    raise StopRequested(signum)
         bar.close()
         final = self.final_evaluation()
         if self.dist.main:
