@@ -467,7 +467,8 @@ def run_recipe(
             continue
         known = {t.key for t in pending}
         pending += [t for t in stages if t.key not in known]  # two rows on one speaker share its tasks
-        if (queued := next((t for t in pending if t.key == config.out), None)) is not None:
+        queued = next((t for t in pending if t.key == config.out and t.result is None and t.config), None)
+        if queued is not None:
             queued.label, queued.result = label, k  # a run an earlier row is scored on: this row is its own
             continue
         needs = tuple(t.key for t in stages[-1:])
