@@ -4,14 +4,19 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
+from test_training_fixtures import write_tiny_benchmark
 
-from soonav.config import EVALUATION_ONLY, ConfigError, split_evaluation_only
+from soonav.agents import language
+from soonav.config import EVALUATION_ONLY, ConfigError, RunConfig, apply_overrides, override_key, split_evaluation_only
 from soonav.data import Benchmark
 from soonav.errors import DataError
 from soonav.experiments.recipes import BUDGETS, Recipe, Variant
 from soonav.experiments.report import training_time_note
 from soonav.experiments.runner import resolve_data, run_recipe
+from soonav.training.checkpoint import load_checkpoint
 from soonav.training.evaluate_run import evaluate_run, evaluation_dir, finished_evaluation
+from soonav.training.trainer import Trainer
 
 SMALL = ("agent.hidden=16", "env.max_steps=6")
 #: STOP's logit raised by 50: every greedy episode stops at its first decision, where it starts
@@ -115,3 +120,36 @@ def test_scoring_a_run_again_gives_its_final_evaluation_and_a_new_model_is_score
     (result.run_dir / "DONE").unlink()
     with pytest.raises(DataError, match="has not finished training"):
         evaluate_run(result.run_dir, neutral)
+
+
+#: Every evaluation-only option away from its default (the graph transformer's return is on by default: off here)
+AWAY = ("agent.greedy_travel_cost=2", "agent.greedy_stop_offset=-1")
+
+
+@pytest.mark.parametrize(
+    ("agent", "away"),
+    [
+        ("gbe", ("agent.return_to_best_stop=true", *AWAY)),
+        ("rcm", ("agent.return_to_best_stop=true", *AWAY)),
+        pytest.param(
+            "graph_transformer", ("agent.return_to_best_stop=false", *AWAY),
+            marks=pytest.mark.skipif(not language.available(), reason="needs MiniLM"),
+        ),
+    ],
+)  # fmt: skip
+def test_evaluation_only_options_change_nothing_a_run_learns(agent: str, away: tuple, tmp_path: Path) -> None:
+    """What makes them evaluation-only: a run with every one of them changed, validated after every iteration (the
+    greedy episodes that read them), trains the same weights to the last bit."""
+    assert {override_key(o) for o in away} == EVALUATION_ONLY
+    bench = write_tiny_benchmark(tmp_path / "bench")
+    items = ["train.iterations=3", "train.eval_every=1", "train.batch_size=4", "train.progress=false",
+             "train.tensorboard=false", "agent.hidden=32", "env.max_steps=8", "train.lr=1e-2", "agent.dropout=0.1"]  # fmt: skip
+    weights = []
+    for name, extra in (("default", ()), ("away", away)):
+        config = apply_overrides(RunConfig(agent_name=agent, data=str(bench), out=str(tmp_path / name)), items)
+        Trainer(apply_overrides(config, list(extra))).fit()
+        weights.append(load_checkpoint(tmp_path / name / "checkpoints" / "last.pt")["model"])  # before best's
+    assert weights[0].keys() == weights[1].keys()
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    history = [json.loads((tmp_path / n / "metrics.json").read_text())["history"] for n in ("default", "away")]
+    assert history[0] != history[1]  # the validations did read them
