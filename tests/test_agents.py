@@ -242,3 +242,21 @@ def test_every_learned_agent_trains_with_feature_dropout(name, setup) -> None:
     assert np.isfinite(loss.item())
     loss.backward()
     assert agent.channel_mask is not None
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_sampled_training_rollouts_stop_on_the_teachers_stop_when_asked(on, setup) -> None:
+    """``agent.sampled_stop_on_label`` (DUET's end of a sampled training episode): every episode whose route label
+    is STOP stops at that decision; off, sampled episodes walk on past the targets they stand on."""
+    _, _, env, episodes, _ = setup
+    agent = _agent("gbe", setup, sampled_stop_on_label=on)
+    torch.manual_seed(3)
+    with torch.no_grad():
+        rec = agent.rollout(env, episodes, "sample", "shortest_route")
+    labelled = walked_on = 0
+    for t, (target, active) in enumerate(zip(rec.targets, rec.masks)):
+        at_stop = np.flatnonzero(active & (target == 0))
+        labelled += len(at_stop)
+        walked_on += int((rec.choices[t][at_stop] != 0).sum())
+    assert labelled >= 3  # the route teacher said STOP at some decisions of these rollouts
+    assert (walked_on == 0) if on else (walked_on > 0)

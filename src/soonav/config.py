@@ -76,6 +76,10 @@ class AgentConfig:
     #: stopped has no policy term; STOP learns from imitation and the stop-recognition loss (the critic and the
     #: entropy as before)
     a2c_stop: bool = True
+    #: A training rollout that samples its moves under a teacher (GE, DAgger) stops where the teacher labels STOP
+    #: (DUET's: its sampled training episodes end on reaching the goal). Off: it stops when it samples STOP, walking
+    #: on past the targets it stands on (the labels route it back)
+    sampled_stop_on_label: bool = False
     entropy: float = 0.01
     value_weight: float = 0.5
     # issue 17: the baselines' own parts and GBE's additions (README "What each agent is")

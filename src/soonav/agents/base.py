@@ -421,6 +421,8 @@ class Agent(nn.Module):
                     choice = charged_choice(out.logits, action_nodes, env, active, travel_cost)
                 else:
                     choice = choose(out.logits, mode, target)
+                if mode == "sample" and target is not None and getattr(self.config, "sampled_stop_on_label", False):
+                    choice = np.where(active & (target == 0), 0, choice)  # the teacher's STOP ends the rollout
                 self.chose(out, choice)
                 points = hasattr(self, "loc") or self.points
                 direction = self.locate(out) if points and trace is None else None  # not a training input

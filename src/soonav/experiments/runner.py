@@ -130,6 +130,7 @@ NEUTRAL_ADDITIONS = {
     ("agent", "stop_recognition"): "balanced",
     ("train", "weight_average"): 0.0,
     ("agent", "a2c_stop"): True,
+    ("agent", "sampled_stop_on_label"): False,
 }
 
 
