@@ -77,8 +77,9 @@ class AgentConfig:
     #: entropy as before)
     a2c_stop: bool = True
     #: A training rollout that samples its moves under a teacher (GE, DAgger) stops where the teacher labels STOP
-    #: (DUET's: its sampled training episodes end on reaching the goal). Off: it stops when it samples STOP, walking
-    #: on past the targets it stands on (the labels route it back)
+    #: (DUET's: its sampled training episodes end on reaching the goal; an A2C on the same rollout, GBE's, then
+    #: takes that STOP as its sampled action). Off: it stops when it samples STOP, walking on past the targets it
+    #: stands on (the labels route it back)
     sampled_stop_on_label: bool = False
     entropy: float = 0.01
     value_weight: float = 0.5
