@@ -28,19 +28,21 @@ from soonav.training.run import Run, run_agent
 from soonav.training.trainer import spread
 
 
+def canonical(overrides: Sequence[str]) -> list[str]:
+    """The overrides as one evaluation is known by: spaces dropped, sorted."""
+    return sorted(o.replace(" ", "") for o in overrides)
+
+
 def evaluation_dir(run_dir: str | os.PathLike, overrides: Sequence[str]) -> Path:
     """Where ``run_dir``'s model scored with ``overrides`` is kept: ``<run>/evaluations/<8 hex digits of them>``."""
-    digest = hashlib.sha1(json.dumps(sorted(o.replace(" ", "") for o in overrides)).encode()).hexdigest()[:8]
+    digest = hashlib.sha1(json.dumps(canonical(overrides)).encode()).hexdigest()[:8]
     return Path(run_dir) / "evaluations" / digest
 
 
 def file_digest(path: Path) -> str:
     """The sha1 of a file's bytes."""
-    sha = hashlib.sha1()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            sha.update(block)
-    return sha.hexdigest()
+        return hashlib.file_digest(f, "sha1").hexdigest()
 
 
 def finished_evaluation(run_dir: str | os.PathLike, overrides: Sequence[str]) -> dict | None:
@@ -51,7 +53,7 @@ def finished_evaluation(run_dir: str | os.PathLike, overrides: Sequence[str]) ->
         if not (out / "DONE").exists():
             return None
         metrics = read_json(out / "metrics.json")
-        same = sorted(metrics["overrides"]) == sorted(overrides)
+        same = canonical(metrics["overrides"]) == canonical(overrides)
         if same and metrics["checkpoint_sha1"] == file_digest(Path(run_dir) / "checkpoints" / "best.pt"):
             return metrics
     except Exception:  # an unreadable earlier evaluation is simply scored again
