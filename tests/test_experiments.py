@@ -349,6 +349,12 @@ def test_a_report_of_the_finished_runs_trains_nothing_and_names_what_is_missing(
     assert main([*args, "--out", str(out / "full")]) == 0
     full = json.loads((out / "full" / "report.json").read_text())
     assert full["missing"] == [] and full["seconds"] > 0
+    assert full["findings"] and all(  # two seeds a row: each finding's interval over the seeds and the objects
+        f["ci95_runs"][0] <= f["ci95_runs"][1]
+        and f["separated_runs"] == (f["ci95_runs"][0] > 0 or f["ci95_runs"][1] < 0)
+        for f in full["findings"]
+    )
+    assert "seeds and objects" in (out / "full" / "report.md").read_text()
     cut = next(r for r in full["runs"] if r["label"] == full["rows"][1]["label"] and r["seed"] == 1)
     (Path(cut["run_dir"]) / "DONE").unlink()  # a suite stopped part way: this run is unfinished
     capsys.readouterr()
@@ -417,7 +423,8 @@ def test_a_later_option_at_its_neutral_value_keeps_every_run_name(tmp_path) -> N
               ("env", "label_targets"): "success", ("agent", "target_name"): True,
               ("agent", "greedy_travel_cost"): 0.5, ("agent", "greedy_stop_offset"): -1.0,
               ("agent", "stop_recognition"): "natural", ("train", "weight_average"): 0.99,
-              ("agent", "a2c_stop"): False, ("agent", "sampled_stop_on_label"): True}  # fmt: skip
+              ("agent", "a2c_stop"): False, ("agent", "sampled_stop_on_label"): True,
+              ("env", "route_unvisited_targets"): True}  # fmt: skip
     assert set(others) == set(NEUTRAL_ADDITIONS)
     for (section, key), neutral in NEUTRAL_ADDITIONS.items():
         older = {**config, section: {k: v for k, v in config[section].items() if k != key}}

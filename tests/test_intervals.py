@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
+from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci, paired_difference_ci_runs
 
 
 def test_an_interval_covers_the_mean_and_shrinks_with_more_objects() -> None:
@@ -34,3 +34,33 @@ def test_a_paired_difference_is_separated_only_when_it_should_be() -> None:
     tie = paired_difference_ci(same, base)
     assert tie["difference"] == 0.0 and not tie["separated"]
     assert paired_difference_ci({}, base)["objects"] == 0
+
+
+def test_resampling_seeds_holds_the_runs_spread_that_objects_alone_miss() -> None:
+    """Runs of one config that differ by a per-run offset (training noise): the objects-only interval of the pooled
+    difference is far narrower than that noise; resampling the runs as well covers it and does not separate a gap
+    inside it. With one run a side the runs' interval is the objects' one; a gap well beyond the spread separates;
+    one model scored two ways (``paired_runs``) keeps the objects' precision."""
+    rng = np.random.default_rng(2)
+    truth = {k: rng.random() for k in range(300)}  # each object's difficulty
+
+    def run(offset: float) -> dict[int, list[float]]:
+        return {k: list((rng.random(4) < np.clip(p + offset, 0, 1)).astype(float)) for k, p in truth.items()}
+
+    noise = (-0.06, 0.0, 0.06)
+    a = [run(o - 0.02) for o in noise]  # the same config as b, 2 points lower on average: inside the runs' spread
+    b = [run(o) for o in noise[::-1]]
+    pool = lambda runs: {k: [v for r in runs for v in r[k]] for k in truth}  # noqa: E731
+    objects_only = paired_difference_ci(pool(a), pool(b))
+    with_runs = paired_difference_ci_runs(a, b)
+    assert abs(with_runs["difference"] - objects_only["difference"]) < 1e-12 and with_runs["runs"] == [3, 3]
+    width = lambda d: d["ci95"][1] - d["ci95"][0]  # noqa: E731
+    assert width(with_runs) > 2 * width(objects_only) and not with_runs["separated"]
+    one = paired_difference_ci_runs([a[0]], [b[0]])
+    assert one["ci95"] == paired_difference_ci(a[0], b[0])["ci95"]
+    far = paired_difference_ci_runs([run(o + 0.3) for o in noise], b)
+    assert far["separated"] and far["difference"] > 0.2
+    # one model scored two ways (an evaluation-only option): paired runs cancel the noise both sides share
+    shifted = [{k: [min(1.0, v + 0.1) for v in vs] for k, vs in r.items()} for r in b]
+    paired = paired_difference_ci_runs(shifted, b, paired_runs=True)
+    assert paired["separated"] and width(paired) < width(paired_difference_ci_runs(shifted, b))

@@ -136,3 +136,54 @@ def test_shortest_route_teacher_falls_back_once_the_route_is_walked():
     env.step([2])  # on the target
     env.step([3])  # and past it: the way back (v2) is visited, v0 is the only frontier node
     assert shortest_route_teacher(env).tolist() == exploration_teacher(env).tolist() == [0]
+
+
+def test_route_to_unvisited_targets_leaves_a_target_walked_past_for_one_still_ahead():
+    """``env.route_unvisited_targets``: after walking past a target (visited nodes are no actions, so it can never
+    stop there), the route teacher aims at the nearest target not walked on; off, at the one behind it."""
+    for unvisited, want in ((False, [0]), (True, [4])):
+        env = make_env(line_graph(8), route_unvisited_targets=unvisited)
+        env.reset([episode("line", "v1", ("v2", "v7"))])
+        assert shortest_route_teacher(env).tolist() == [2]  # no target walked on: the same label either way
+        env.step([2])
+        assert shortest_route_teacher(env).tolist() == [STOP]
+        env.step([3])  # past v2: frontier v0 (2 m from v2) and v4 (2 m from v2, 3 m from v7)
+        assert shortest_route_teacher(env).tolist() == want
+        visited = np.flatnonzero(env.visited(0))
+        assert shortest_route_choice_at(env.graph(0), 3, [2, 7], visited, unvisited_targets=unvisited) == (
+            4 if unvisited else 2  # the graph-level form knows no frontier: the next hop, towards v2 when off
+        )
+
+
+@pytest.mark.parametrize("seed", [0, 1, 6])  # seeds whose walks pass a target and then differ
+def test_route_to_unvisited_targets_batched_and_graph_level_forms_agree(seed):
+    """On random graphs and random frontier walks that never stop: the batched teacher equals the graph-level form
+    whenever the route is not walked already, and equals the default wherever no target has been walked on."""
+    rng = np.random.default_rng(seed)
+    n = 12
+    pos = rng.uniform(0, 8, (n, 3))
+    edges = [(i, i + 1) for i in range(n - 1)] + [(int(a), int(b)) for a, b in rng.integers(0, n, (8, 2)) if a != b]
+    g = NavGraph.from_edges("rand", [f"v{i}" for i in range(n)], pos, edges)
+    targets = (3, 7, 10)
+    on, off = make_env(g, route_unvisited_targets=True), make_env(g)
+    from soonav.datasets.episode import Episode
+
+    ep = Episode("e", 1, "rand", ("v0",), "go", tuple(Target(f"v{t}") for t in targets))
+    on.reset([ep]), off.reset([ep])
+    differed = 0
+    for _ in range(10):
+        frontier = on.frontier(0)
+        if on.done.all() or not len(frontier):
+            break
+        node, visited = int(on.node[0]), np.flatnonzero(on.visited(0))
+        label_on, label_off = int(shortest_route_teacher(on)[0]), int(shortest_route_teacher(off)[0])
+        if not any(on.visited(0)[list(targets)]):
+            assert label_on == label_off
+        if any(not on.visited(0)[t] for t in targets):
+            assert label_on == shortest_route_choice_at(g, node, targets, visited, unvisited_targets=True)
+        if label_on != label_off:
+            differed += 1
+            assert label_on == STOP or not on.visited(0)[label_on]
+        move = [int(rng.choice(frontier))]
+        on.step(move), off.step(move)
+    assert not on.done.any() and differed > 0

@@ -562,7 +562,8 @@ def test_simulated_stopping_rules_equal_the_agents_own_rollouts(bench_dir: Path,
 
 def test_compare_runs_scores_saved_predictions_as_the_run_did(bench_dir: Path, tmp_path: Path) -> None:
     """``benchmarks/compare_runs.py`` scores each run's saved predictions as its final evaluation did, a run against
-    itself differs by zero, and a run without predictions for the split is refused."""
+    itself differs by zero, ``--seeds N`` pools each group's episodes into one row, and a run without predictions for
+    the split is refused."""
     import sys
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -579,11 +580,34 @@ def test_compare_runs_scores_saved_predictions_as_the_run_did(bench_dir: Path, t
     )
     assert {d["metric"] for d in diffs} == set(compare_runs.METRICS)
     assert all(d["difference"] == 0.0 and not d["separated"] for d in diffs)
+    pooled, pooled_diffs = compare_runs.compare([out, out, out, out], "val_unseen_house", seeds=2)  # 2 rows of 2
+    assert len(pooled) == 2 and pooled[0]["episodes"] == 2 * table["count"]
+    assert abs(pooled[0]["SR"]["mean"] - rows[0]["SR"]["mean"]) < 1e-9  # one run twice: its own mean
+    assert all(d["difference"] == 0.0 for d in pooled_diffs)
+    assert all("ci95_runs" in d for d in pooled_diffs) and not any("ci95_runs" in d for d in diffs)
+    with pytest.raises(SystemExit, match="groups of 2"):
+        compare_runs.compare([out, out, out], "val_unseen_house", seeds=2)
     bare = tmp_path / "bare"
     shutil.copytree(out, bare)
     (bare / "predictions" / "val_unseen_house.json").unlink()
     with pytest.raises(SystemExit, match="no predictions"):
         compare_runs.compare([out, bare], "val_unseen_house")
+
+
+def test_route_labels_counts_what_the_route_teacher_says_on_a_runs_rollouts(bench_dir: Path, tmp_path: Path) -> None:
+    """``benchmarks/route_labels.py``: every acting step has one label; the option can change a label only where
+    the nearest target is one the agent walked on (elsewhere the nearest unvisited target is the nearest one)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import route_labels  # noqa: PLC0415
+
+    out = tmp_path / "run"
+    Trainer(_config(bench_dir, out, "gbe", "train.iterations=2", "train.eval_every=2")).fit()
+    counts = route_labels.route_labels(out, episodes=12, batch=8)
+    assert counts["episodes"] == 12 and counts["labels"] >= 12
+    assert 0 <= counts["changed_by_the_option"] <= counts["aimed_at_a_walked_target"] <= counts["labels"]
+    assert 0 <= counts["ignored"] <= counts["labels"]
 
 
 def test_stop_record_splits_success_into_reaching_and_picking() -> None:

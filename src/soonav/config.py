@@ -54,7 +54,9 @@ class AgentConfig:
     object_words: bool = True  # views also carry their match with the words (agents.encoders.WordGrounding)
     stop_scoring: str = "current_node"  # STOP of GBE and the followers: as the current node, or "constant" (a vector)
     travel: bool = True  # followers: embed each candidate's distance, as GBE embeds each node's (gbe_paper: additions)
-    ge_teacher: str = "nearest_frontier"  # GE labels: the paper's (nearest_frontier) or shortest_route (route cost)
+    #: GE labels of GBE (and gbe_paper, gbe_no_ge's none): the paper's (nearest_frontier) or shortest_route (route
+    #: cost). The graph transformer's DAgger labels are always shortest_route, whatever this says
+    ge_teacher: str = "nearest_frontier"
     feedback: str = "mixed"  # follower IL rollouts: teacher (forcing), sample, or mixed (both each iteration)
     random_stop: float = 0.05  # random agent: stop probability per step
     explore_stop_area: float = 0.3  # explorer: STOP once the named category fills this share of a view (val-chosen)
@@ -79,7 +81,8 @@ class AgentConfig:
     #: A training rollout that samples its moves under a teacher (GE, DAgger) stops where the teacher labels STOP
     #: (DUET's: its sampled training episodes end on reaching the goal; an A2C on the same rollout, GBE's, then
     #: takes that STOP as its sampled action). Off: it stops when it samples STOP, walking on past the targets it
-    #: stands on (the labels route it back)
+    #: stands on (a visited node is no action: the labels then aim at the frontier near the nearest target, the one
+    #: walked past included, unless ``env.route_unvisited_targets``)
     sampled_stop_on_label: bool = False
     entropy: float = 0.01
     value_weight: float = 0.5

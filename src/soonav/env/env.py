@@ -61,6 +61,12 @@ class EnvConfig:
     ``"viewpoints"``, the object's target viewpoints; ``"success"``, every node where stopping succeeds by the
     official rule (those and the nodes within 3 m of the reference goal). Evaluation is the official rule either
     way; only a target viewpoint can localise the object.
+
+    ``route_unvisited_targets`` (off by default) aims the route teacher (``shortest_route``: the graph transformer's
+    DAgger labels, GBE's ``agent.ge_teacher=shortest_route``) at the nearest target the agent has not walked on,
+    one it can still stop at (a visited node is no action of a graph agent); off, at the nearest target, walked on
+    or not: after an agent walks past a target its labels point at the frontier nearest to any target, often the
+    one behind it, and never say STOP there again.
     """
 
     max_steps: int = 30
@@ -70,6 +76,7 @@ class EnvConfig:
     bonus_on_truncation: bool = True
     angle_repeat: int = 32  # angle encoding [sin h, cos h, sin e, cos e] tiled: 4 * angle_repeat channels
     label_targets: str = "viewpoints"  # viewpoints | success (see above)
+    route_unvisited_targets: bool = False  # the route teacher aims at targets not walked on yet (see above)
 
     @property
     def angle_dim(self) -> int:

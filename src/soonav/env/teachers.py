@@ -47,18 +47,25 @@ def exploration_choice_at(graph: NavGraph, node: int, targets: Sequence[int], fr
     return next_hop_at(graph, node, targets)
 
 
-def shortest_route_choice_at(graph: NavGraph, node: int, targets: Sequence[int], visited: Sequence[int]) -> int:
+def shortest_route_choice_at(
+    graph: NavGraph, node: int, targets: Sequence[int], visited: Sequence[int], unvisited_targets: bool = False
+) -> int:
     """Route-cost GE variant: the first unvisited node on the shortest path to the nearest target.
 
     Among frontier nodes ``f`` it minimises ``travel(node -> f) + D(f, target)``: the path's
     prefix runs over visited nodes (explored edges), so that sum is the shortest distance
-    itself. STOP at a target (or when no target is reachable).
+    itself. STOP at a target (or when no target is reachable). ``unvisited_targets``
+    (``env.route_unvisited_targets``): the nearest target not in ``visited``, while one is reachable.
     """
     goal, d = nearest_target_at(graph, node, targets)
     if d == 0.0 or not np.isfinite(d):
         return STOP
     unvisited = np.ones(len(graph), dtype=bool)
     unvisited[np.asarray(visited, dtype=np.int64)] = False
+    open_targets = [int(t) for t in targets if unvisited[int(t)]] if unvisited_targets else []
+    if open_targets:
+        near, d_open = nearest_target_at(graph, node, open_targets)
+        goal = near if np.isfinite(d_open) else goal
     first = first_unvisited_on_route(graph, int(node), goal, unvisited)
     return first if first >= 0 else exploration_choice_at(graph, node, targets, frontier=[])
 
@@ -117,12 +124,15 @@ def shortest_route_teacher(env: SoonEnv) -> np.ndarray:
     node on the shortest path to the nearest target, i.e. the frontier node that minimises
     travel there plus the remaining distance; STOP at a target; finished agents get STOP.
     When the whole route is visited already (the agent left a target) it falls back to
-    :func:`exploration_teacher`."""
+    :func:`exploration_teacher`. With ``env.route_unvisited_targets`` the route goes to the nearest target not
+    walked on yet (one the agent can still stop at) while one is reachable."""
     rows = np.arange(env.batch_size)
     node = env._node
     goal = env._nearest[rows, node]
     out = np.full(env.batch_size, STOP, dtype=np.int64)
     move = ~env.done & ~env._is_target[rows, node] & np.isfinite(env._to_target[rows, node])
+    if env.config.route_unvisited_targets:
+        goal = nearest_unvisited_target(env, np.flatnonzero(move), goal)
     fallback = None
     for r in np.flatnonzero(move).tolist():
         first = first_unvisited_on_route(env._graph[r], int(node[r]), int(goal[r]), env._visit_hop[r] == UNSEEN)
@@ -131,3 +141,17 @@ def shortest_route_teacher(env: SoonEnv) -> np.ndarray:
             first = int(fallback[r])
         out[r] = first
     return out
+
+
+def nearest_unvisited_target(env: SoonEnv, rows: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """``goal [B]`` with each agent of ``rows`` aimed at its nearest target not visited yet (the lowest index on
+    ties, as the nearest target is chosen); an agent with none reachable keeps its own."""
+    goal = goal.copy()
+    for r in rows.tolist():
+        n = int(env._size[r])
+        open_targets = env._is_target[r, :n] & (env._visit_hop[r, :n] == UNSEEN)
+        d = np.where(open_targets, env._graph[r].dist[int(env._node[r])], np.inf)
+        k = int(np.argmin(d))
+        if np.isfinite(d[k]):
+            goal[r] = k
+    return goal

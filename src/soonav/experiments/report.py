@@ -10,7 +10,7 @@ from pathlib import Path
 from soonav.data import Benchmark
 from soonav.datasets.fao import fao_episodes
 from soonav.datasets.stats import dataset_stats, format_stats_table
-from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
+from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci, paired_difference_ci_runs
 from soonav.evaluation.metrics import soon_score
 from soonav.evaluation.stopping import stop_summary
 from soonav.evaluation.submission import read_submission, validate_grouped
@@ -160,16 +160,16 @@ def object_key(item: object) -> tuple:
     return (item.scan, str(obj) if obj else f"item:{item.instr_id}")  # type: ignore[attr-defined]
 
 
-def episode_values(
+def run_episode_values(
     results: Sequence[RunResult], bench: Benchmark, split: str, metrics: Sequence[str]
-) -> dict[str, dict[str, dict[tuple, list[float]]]]:
-    """Per row label and metric: object -> the values of its episodes, pooled over the row's seeds (from
-    each run's predictions, scored with the official metrics)."""
-    out: dict[str, dict[str, dict[tuple, list[float]]]] = {}
-    for r in results:
+) -> dict[str, list[dict[str, dict[tuple, list[float]]]]]:
+    """Per row label, one entry per run in (data seed, seed) order: per metric, object -> the values of its
+    episodes (from the run's predictions, scored with the official metrics)."""
+    out: dict[str, list[dict[str, dict[tuple, list[float]]]]] = {}
+    for r in sorted(results, key=lambda r: (r.data_seed, r.seed)):
         data = r.bench or bench
         items = {it.instr_id: it for it in data.splits[split]}
-        per_metric = out.setdefault(r.variant.label, {m: {} for m in metrics if m in EPISODE_FIELDS})
+        per_metric: dict[str, dict[tuple, list[float]]] = {m: {} for m in metrics if m in EPISODE_FIELDS}
         for t in run_trajectories(r, data, split):
             item = items[t.item_id]
             score = soon_score(data.graphs.get(item.scan), item, t)
@@ -178,7 +178,30 @@ def episode_values(
                 value = float(getattr(score, EPISODE_FIELDS[m]))
                 if math.isfinite(value):
                     per_metric[m].setdefault(key, []).append(value)
+        out.setdefault(r.variant.label, []).append(per_metric)
     return out
+
+
+def pooled_values(
+    per_run: dict[str, list[dict[str, dict[tuple, list[float]]]]],
+) -> dict[str, dict[str, dict[tuple, list[float]]]]:
+    """:func:`run_episode_values` with each row's runs pooled: per label and metric, object -> every run's values."""
+    out: dict[str, dict[str, dict[tuple, list[float]]]] = {}
+    for label, runs in per_run.items():
+        pooled = out.setdefault(label, {m: {} for m in runs[0]})
+        for run in runs:
+            for m, by_object in run.items():
+                for key, vs in by_object.items():
+                    pooled[m].setdefault(key, []).extend(vs)
+    return out
+
+
+def episode_values(
+    results: Sequence[RunResult], bench: Benchmark, split: str, metrics: Sequence[str]
+) -> dict[str, dict[str, dict[tuple, list[float]]]]:
+    """Per row label and metric: object -> the values of its episodes, pooled over the row's seeds (from
+    each run's predictions, scored with the official metrics)."""
+    return pooled_values(run_episode_values(results, bench, split, metrics))
 
 
 def add_intervals(rows: list[dict], values: dict[str, dict[str, dict]], split: str) -> None:
@@ -190,9 +213,14 @@ def add_intervals(rows: list[dict], values: dict[str, dict[str, dict]], split: s
             cell_stat["objects"] = len(by_object or {})
 
 
-def finding_rows(recipe: Recipe, values: dict[str, dict[str, dict]], split: str) -> list[dict]:
+def finding_rows(
+    recipe: Recipe, values: dict[str, dict[str, dict]], split: str, per_run: dict[str, list[dict]] | None = None
+) -> list[dict]:
     """For each finding of the paper (row a ahead of row b): the difference in SR and SPL with a paired
-    bootstrap interval over objects, and whether it excludes zero."""
+    bootstrap interval over objects, and whether it excludes zero; with the rows' runs (``per_run``, from
+    :func:`run_episode_values`) and several seeds on both rows, also the interval that resamples the seeds as well
+    (``ci95_runs``, ``separated_runs``: :func:`~soonav.evaluation.intervals.paired_difference_ci_runs`, the runs
+    paired by seed when both rows have as many: a row of evaluation-only options scores the other row's models)."""
     out = []
     for better, worse in recipe.findings:
         if better not in values or worse not in values:
@@ -200,19 +228,35 @@ def finding_rows(recipe: Recipe, values: dict[str, dict[str, dict]], split: str)
         for metric in ("SR", "SPL"):
             if metric in values[better]:
                 diff = paired_difference_ci(values[better][metric], values[worse][metric])
+                runs_a, runs_b = (per_run or {}).get(better, []), (per_run or {}).get(worse, [])
+                if len(runs_a) > 1 and len(runs_b) > 1:  # aligned by (data seed, seed): paired when as many
+                    both = paired_difference_ci_runs(
+                        [r[metric] for r in runs_a], [r[metric] for r in runs_b], paired_runs=len(runs_a) == len(runs_b)
+                    )
+                    diff.update(ci95_runs=both["ci95"], separated_runs=both["separated"])
                 out.append({"split": split, "better": better, "worse": worse, "metric": metric, **diff})
     return out
 
 
 def format_findings(findings: Sequence[dict]) -> str:
     """Markdown: each finding's difference (points), its interval and whether the interval excludes zero."""
-    lines = ["| split | finding | metric | difference | 95% interval | separated |", "|---|---|---|---|---|---|"]
+    seeds = any("ci95_runs" in f for f in findings)
+    head = "| split | finding | metric | difference | 95% interval | separated |"
+    lines = [head + (" 95% interval, seeds and objects | separated |" if seeds else ""), "|---|---|---|---|---|---|"]
+    lines[1] += "---|---|" if seeds else ""
     for f in findings:
         lo, hi = f["ci95"]
-        lines.append(
+        line = (
             f"| {SPLIT_TITLES.get(f['split'], f['split'])} | {f['better']} ahead of {f['worse']} | {f['metric']} | "
             f"{100 * f['difference']:+.1f} | [{100 * lo:+.1f}, {100 * hi:+.1f}] | {'yes' if f['separated'] else 'no'} |"
         )
+        if seeds:
+            if "ci95_runs" in f:
+                lo, hi = f["ci95_runs"]
+                line += f" [{100 * lo:+.1f}, {100 * hi:+.1f}] | {'yes' if f['separated_runs'] else 'no'} |"
+            else:
+                line += " - | - |"
+        lines.append(line)
     return "\n".join(lines)
 
 
@@ -356,9 +400,10 @@ def write_report(
     says it is partial, row by row, and gives no wall time."""
     findings = []
     for split in splits:
-        values = episode_values(results, bench, split, recipe.metrics)
+        per_run = run_episode_values(results, bench, split, recipe.metrics)
+        values = pooled_values(per_run)
         add_intervals(rows, values, split)
-        findings += finding_rows(recipe, values, split)
+        findings += finding_rows(recipe, values, split, per_run)
     ours = table_rows(rows, recipe, splits, with_std=seeds > 1)
     text_table = format_text_table(ours, recipe, splits)
     figures = out / "figures"
@@ -391,15 +436,18 @@ def write_report(
         "## 95% intervals",
         "",
         "Mean and 95% interval of a bootstrap over objects (an object's episodes resampled together, "
-        "every seed pooled), so the interval covers the choice of objects as well as training noise.",
+        "every seed pooled): the choice of objects, not the training's own noise (a run's seed moves SR by "
+        "several points; see the findings' seeds-and-objects interval).",
         "",
         format_interval_table(rows, recipe, splits),
         "",
         "## The paper's findings",
         "",
         "Each difference is row a minus row b in points, with a paired bootstrap over the objects both "
-        "rows were scored on; *separated* means its 95% interval excludes zero. A finding that is not "
-        "separated is not a result.",
+        "rows were scored on; *separated* means its 95% interval excludes zero. With several seeds a row, the "
+        "last two columns resample each row's seeds as well as the objects, so they hold the training's "
+        "seed-to-seed noise too (runs that differ in one training label in hundreds end several SR points apart): "
+        "a finding is a result where that interval excludes zero, and one that is not separated is not a result.",
         "",
         format_findings(findings) if findings else "(this recipe draws no pairwise finding)",
         "",

@@ -131,6 +131,7 @@ NEUTRAL_ADDITIONS = {
     ("train", "weight_average"): 0.0,
     ("agent", "a2c_stop"): True,
     ("agent", "sampled_stop_on_label"): False,
+    ("env", "route_unvisited_targets"): False,
 }
 
 
