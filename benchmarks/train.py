@@ -19,6 +19,8 @@ alternating runs on the same machine, and the ratio is of their medians.
                                               # steady state of a run past its first pass over the texts
                                               # against one process of the whole batch (same code, same episodes
                                               # per update; the 6a83043 reference is not run)
+        [--set train.hold_freed_memory=false] # glibc's default malloc (freed large blocks unmapped, faulted in
+                                              # again the next step): the A/B of soonav.training.memory
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ def measure(
     cfg = apply_overrides(
         RunConfig(agent_name=agent, data=data, out=tempfile.mkdtemp(prefix="soonav-bench-train-")),
         [f"train.batch_size={batch}", f"train.threads={threads}", "train.progress=false", "train.tensorboard=false",
-         *overrides],
+         # the 6a83043 code ran under glibc's default malloc (``--set`` may still say otherwise)
+         *(["train.hold_freed_memory=false"] if reference else []), *overrides],
     )  # fmt: skip
     trainer = Trainer(cfg)
     if weights:  # a trained model walks the long episodes real training does; a fresh one stops early
@@ -101,14 +104,21 @@ def measure(
         text.tokens(sorted({instruction_text(ep, cfg.agent.granularity) for ep in trainer.train_episodes}, key=len))
     for _ in range(warmup):
         trainer.train_step()
+    faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     start = time.perf_counter()
     for _ in range(iterations):
         trainer.train_step()
     seconds = time.perf_counter() - start
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    peak_mb = usage.ru_maxrss / 1024
     shutil.rmtree(cfg.out, ignore_errors=True)  # a folder of its own: two benchmarks at once don't share a run lock
     world = trainer.dist.world  # under torchrun every rank trains ``batch`` episodes per update
-    return {"episodes_per_s": iterations * batch * world / seconds, "seconds": seconds, "peak_rss_mb": peak_mb}
+    return {
+        "episodes_per_s": iterations * batch * world / seconds,
+        "seconds": seconds,
+        "peak_rss_mb": peak_mb,
+        "minor_faults_per_iteration": (usage.ru_minflt - faults) / max(iterations, 1),  # pages mapped in again
+    }
 
 
 def run_one(agent: str, reference: bool, args: argparse.Namespace, ranks: int = 1) -> dict:

@@ -434,15 +434,17 @@ def test_a_later_option_at_its_neutral_value_keeps_every_run_name(tmp_path) -> N
         assert run_digest(changed, tmp_path) != run_digest(config, tmp_path), key
 
 
-def test_how_often_a_run_saves_itself_is_not_part_of_its_name_or_identity(tmp_path) -> None:
-    """``train.checkpoint_minutes`` changes when ``last.pt`` is written, not what a run trains: any value (or none,
-    as in runs saved before it existed) gives one digest, and a finished run is re-used whatever its value."""
+@pytest.mark.parametrize("key, other_value", [("checkpoint_minutes", 2.5), ("hold_freed_memory", False)])
+def test_how_often_a_run_saves_itself_is_not_part_of_its_name_or_identity(tmp_path, key, other_value) -> None:
+    """``train.checkpoint_minutes`` changes when ``last.pt`` is written and ``train.hold_freed_memory`` how the
+    process holds memory, not what a run trains: any value (or none, as in runs saved before the key existed) gives
+    one digest, and a finished run is re-used whatever its value."""
     from soonav.config import RunConfig, to_dict
     from soonav.experiments.runner import _finished, run_digest
 
     config = to_dict(RunConfig(agent_name="gbe", data=str(tmp_path)))
-    older = {**config, "train": {k: v for k, v in config["train"].items() if k != "checkpoint_minutes"}}
-    other = {**config, "train": {**config["train"], "checkpoint_minutes": 2.5}}
+    older = {**config, "train": {k: v for k, v in config["train"].items() if k != key}}
+    other = {**config, "train": {**config["train"], key: other_value}}
     assert run_digest(config, tmp_path) == run_digest(older, tmp_path) == run_digest(other, tmp_path)
     assert run_digest({**config, "train": {**config["train"], "lr": 5e-4}}, tmp_path) != run_digest(config, tmp_path)
     run = tmp_path / "run"

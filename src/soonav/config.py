@@ -167,6 +167,9 @@ class TrainConfig:
     checkpoint_minutes: float = 10.0
     keep_every: int = 0  # also keep checkpoints/iter_<N>.pt every this many iterations (0: last and best only)
     threads: int = 1  # torch intra-op threads (small models run fastest on 1); 0: torch's default
+    #: keep the memory the process frees for its next allocations (glibc's malloc; :mod:`soonav.training.memory`):
+    #: the same numbers, without the page faults of re-mapping every large tensor each step
+    hold_freed_memory: bool = True
     device: str = "cpu"
     progress: bool = True
     tensorboard: bool = True

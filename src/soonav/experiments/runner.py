@@ -143,8 +143,8 @@ def run_digest(config: dict, bench_dir: Path) -> str:
     identity: dict = {
         **config,
         "out": blank["out"],
-        # how a run is watched and how often it saves itself do not change what it trains (progress was named
-        # at its default value; the checkpoint interval in minutes came later and is left out)
+        # how a run is watched, how often it saves itself and how its process holds memory do not change what it
+        # trains (progress was named at its default value; the keys that came later are left out)
         "train": {k: v for k, v in config["train"].items() if k not in WATCHING}
         | {"progress": blank["train"]["progress"]},
     }
@@ -211,8 +211,8 @@ def training_order(agents: Sequence[str], workers: int = 1) -> list[int]:
     return best
 
 
-#: Train options that change how a run is watched and saved, not what it trains.
-WATCHING = ("progress", "checkpoint_minutes")
+#: Train options that change how a run is watched and saved, or how its process holds memory, not what it trains.
+WATCHING = ("progress", "checkpoint_minutes", "hold_freed_memory")
 
 
 def _watching_aside(saved: dict, wanted: dict) -> dict:

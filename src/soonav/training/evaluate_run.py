@@ -24,6 +24,7 @@ from soonav.env import SoonEnv
 from soonav.errors import DataError
 from soonav.evaluation.submission import write_submission
 from soonav.io import read_json, write_json, write_text
+from soonav.training import memory
 from soonav.training.run import Run, run_agent
 from soonav.training.trainer import spread
 
@@ -81,6 +82,8 @@ def evaluate_run(
     t = run.config.train
     if t.threads > 0:
         torch.set_num_threads(t.threads)
+    if t.hold_freed_memory:
+        memory.hold_freed_memory()
     torch.manual_seed(t.seed)  # the same draws each time it is scored (the random agent's)
     bench = run.benchmark()
     features = run.features(bench)

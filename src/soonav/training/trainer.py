@@ -31,7 +31,7 @@ from soonav.env import SoonEnv
 from soonav.errors import DataError
 from soonav.evaluation.submission import write_submission
 from soonav.io import read_json, write_json, write_text
-from soonav.training import distributed
+from soonav.training import distributed, memory
 from soonav.training.checkpoint import load_checkpoint, restore_rng, save_checkpoint
 from soonav.training.interrupt import GracefulStop, StopRequested
 from soonav.training.run import run_agent
@@ -64,6 +64,7 @@ RESUMABLE_KEYS = {
     "train.eval_every",
     "train.checkpoint_every",
     "train.checkpoint_minutes",
+    "train.hold_freed_memory",
     "train.keep_every",
     "train.eval_max_episodes",
     "train.final_eval_max_episodes",
@@ -175,6 +176,8 @@ class Trainer:
         self.dist = distributed.init_distributed(t.device)
         if t.threads > 0:
             torch.set_num_threads(t.threads)
+        if t.hold_freed_memory:
+            memory.hold_freed_memory()
         torch.manual_seed(t.seed)
         self.generator = np.random.default_rng(t.seed)
         self.bench = bench or Benchmark.open(config.data, data_root=config.data_root or None)
