@@ -136,6 +136,28 @@ def test_benchmark_paper_rows_trains_what_the_demo_trains(monkeypatch):
         assert got.value.args[0] == [v.label for v in rows]
 
 
+def test_benchmark_rows_trains_the_rows_named_and_keeps_their_findings(monkeypatch, capsys):
+    from soonav.experiments import command
+
+    class Resolved(Exception):
+        pass
+
+    def resolve(recipe, *args, **kwargs):
+        raise Resolved(recipe)
+
+    monkeypatch.setattr(command, "resolve_data", resolve)
+    with pytest.raises(Resolved) as got:  # named in any order: kept in the recipe's
+        main(["benchmark", "graph-transformer-ablation", "--row", "Graph transformer", "--row", "GBE"])
+    recipe = got.value.args[0]
+    assert [v.label for v in recipe.variants] == ["GBE", "Graph transformer"]
+    assert recipe.findings == (("Graph transformer", "GBE"),)
+    three = get_recipe("graph-transformer-ablation").only_rows(["Graph transformer", "w/o global branch", "GBE"])
+    assert three.findings == (("Graph transformer", "GBE"), ("Graph transformer", "w/o global branch"))
+    assert main(["benchmark", "graph-transformer-ablation", "--row", "GBE", "--row", "RCM"]) == 2
+    err = capsys.readouterr().err
+    assert "no row 'RCM'" in err and "its rows: GBE, Graph transformer" in err
+
+
 def test_the_speaker_stage_trains_its_own_iterations(tmp_path):
     from soonav.experiments.recipes import BUDGETS, Variant
     from soonav.experiments.runner import run_config

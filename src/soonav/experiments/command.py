@@ -43,6 +43,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="leave out the rows beyond the paper (the graph transformer), as soonav demo does",
     )
     b.add_argument(
+        "--row",
+        dest="rows",
+        action="append",
+        default=None,
+        metavar="LABEL",
+        help="train and report this row only (repeat for more; a row's label as the report names it, e.g. "
+        "--row GBE --row 'Graph transformer'); the findings between the rows kept stay",
+    )
+    b.add_argument(
         "--finished-only",
         action="store_true",
         help="train nothing: report the runs already finished under --runs (a suite part way through; the report "
@@ -88,6 +97,8 @@ def run_benchmark(args: argparse.Namespace) -> int:
     recipe, budget = get_recipe(args.recipe), get_budget(args.budget)
     if getattr(args, "paper_rows_only", False):
         recipe = recipe.paper_rows_only()
+    if getattr(args, "rows", None):
+        recipe = recipe.only_rows(args.rows)
     started = time.perf_counter()
     data_seeds = getattr(args, "data_seeds", 1)
     if args.seeds < 1 or data_seeds < 1 or args.jobs < 1:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from soonav.config import GBE_ADDITIONS
@@ -55,7 +56,19 @@ class Recipe:
 
     def paper_rows_only(self) -> Recipe:
         """This recipe without its rows beyond the paper (and their findings): what ``soonav demo`` trains."""
-        keep = tuple(v for v in self.variants if not v.beyond_paper)
+        return self._keeping(tuple(v for v in self.variants if not v.beyond_paper))
+
+    def only_rows(self, labels: Sequence[str]) -> Recipe:
+        """This recipe with the rows labelled ``labels`` only (in the recipe's order) and the findings between
+        them; a label the recipe lacks is an error naming its rows."""
+        known = [v.label for v in self.variants]
+        if unknown := [label for label in labels if label not in known]:
+            raise SoonavError(
+                f"recipe '{self.name}' has no row {', '.join(map(repr, unknown))} (its rows: {', '.join(known)})"
+            )
+        return self._keeping(tuple(v for v in self.variants if v.label in labels))
+
+    def _keeping(self, keep: tuple[Variant, ...]) -> Recipe:
         labels = {v.label for v in keep}
         findings = tuple(f for f in self.findings if f[0] in labels and f[1] in labels)
         return dataclasses.replace(self, variants=keep, findings=findings)
