@@ -158,6 +158,33 @@ def test_benchmark_rows_trains_the_rows_named_and_keeps_their_findings(monkeypat
     assert "no row 'RCM'" in err and "its rows: GBE, Graph transformer" in err
 
 
+def test_a_report_says_how_long_its_runs_trained_overrides_included(tmp_path):
+    """The report's budget line reads the runs' own configs: a recipe run with ``train.iterations`` and
+    ``train.batch_size`` overrides says what its runs trained, not the budget's figures."""
+    from soonav.config import RunConfig, apply_overrides, to_dict
+    from soonav.experiments.recipes import BUDGETS, Variant
+    from soonav.experiments.report import trained_length
+    from soonav.experiments.runner import RunResult
+
+    def run(name: str, *overrides: str, scored_only: bool = False) -> RunResult:
+        folder = tmp_path / name
+        folder.mkdir()
+        config = apply_overrides(RunConfig(), [*BUDGETS["short"].overrides(), *overrides])
+        (folder / "config.json").write_text(json.dumps(to_dict(config)))
+        return RunResult(Variant(name, "gbe"), 0, folder, {}, scored_only=scored_only)
+
+    short = BUDGETS["short"]
+    plain = run("plain")
+    assert trained_length([plain], short) == "Budget `short`: 300 iterations of batch 16 per run"
+    longer = run("longer", "train.iterations=375", "train.batch_size=64", "train.lr_schedule=cosine")
+    assert trained_length([longer], short) == (
+        "Budget `short` changed by the recipe's overrides: 375 iterations of batch 64, cosine learning rate per run"
+    )
+    assert "300 iterations of batch 16; 375 iterations" in trained_length([plain, longer], short)
+    scored = run("scored", "train.iterations=7", scored_only=True)  # another row's model: not a run of its own
+    assert trained_length([plain, scored], short) == trained_length([plain], short)
+
+
 def test_the_speaker_stage_trains_its_own_iterations(tmp_path):
     from soonav.experiments.recipes import BUDGETS, Variant
     from soonav.experiments.runner import run_config

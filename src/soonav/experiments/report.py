@@ -17,7 +17,7 @@ from soonav.evaluation.submission import read_submission, validate_grouped
 from soonav.experiments import paper
 from soonav.experiments.recipes import Budget, Recipe
 from soonav.experiments.runner import RunResult
-from soonav.io import write_json, write_text
+from soonav.io import read_json, write_json, write_text
 from soonav.training.trainer import selection_split
 from soonav.viz.dataset_figures import plot_dataset_figures
 from soonav.viz.trajectories import plot_curves, plot_episode
@@ -381,6 +381,27 @@ def partial_note(rows: Sequence[dict], missing: Sequence[str], per_row: int) -> 
     ]
 
 
+def trained_length(results: Sequence[RunResult], budget: Budget) -> str:
+    """How long the runs trained, from their own configs: the budget's iterations and batch when every run trained
+    those, else each length the runs trained (overrides given to the recipe change them; the speaker stages and the
+    rows scored on another row's model are not runs here)."""
+    lengths = set()
+    for r in results:
+        path = Path(r.run_dir) / "config.json"
+        if not r.scored_only and path.exists():
+            t = read_json(path).get("train", {})
+            lengths.add(
+                (int(t.get("iterations", 0)), int(t.get("batch_size", 0)), str(t.get("lr_schedule", "constant")))
+            )
+    if not lengths or lengths == {(budget.iterations, budget.batch_size, budget.lr_schedule)}:
+        return f"Budget `{budget.name}`: {budget.iterations} iterations of batch {budget.batch_size} per run"
+    told = [
+        f"{i} iterations of batch {b}" + ("" if s == "constant" else f", {s} learning rate")
+        for i, b, s in sorted(lengths)
+    ]
+    return f"Budget `{budget.name}` changed by the recipe's overrides: {'; '.join(told)} per run"
+
+
 def write_report(
     recipe: Recipe,
     rows: list[dict],
@@ -418,7 +439,7 @@ def write_report(
         f"# {recipe.title}",
         "",
         f"Data: `{bench.root}` ({', '.join(f'{s}: {len(bench.episodes(s))} episodes' for s in splits)}). "
-        f"Budget `{budget.name}`: {budget.iterations} iterations of batch {budget.batch_size} per run; "
+        f"{trained_length(results, budget)}; "
         f"{seeds} seed(s) x {data_seeds} data seed(s)"
         f"{' (mean ± standard deviation over every run)' if seeds * data_seeds > 1 else ''}. "
         + (
