@@ -8,8 +8,8 @@ batch 64 on fao-synth, 6-30x fewer held (``benchmarks/train.py`` counts them; th
 swing, see the README's Speed table). With the
 threshold at :data:`MMAP_THRESHOLD` and the trim threshold at :data:`TRIM_THRESHOLD` the freed blocks stay in the
 heap and the next step re-uses them. ``train.hold_freed_memory`` turns it on for the process (the trainer and
-``evaluate_run`` call :func:`hold_freed_memory`); it changes no number a run computes, only how fast it gets there,
-and the process keeps its peak footprint between iterations instead of returning it (the peak itself is measured in
+``evaluate_run`` call :func:`hold_freed_memory`); it changes no number a run computes, only how often the kernel maps
+memory in, and the process keeps its peak footprint between iterations instead of returning it (the peak itself is measured in
 ``benchmarks/train.py``). Other C libraries (musl, macOS) are left as they are.
 """
 
