@@ -62,12 +62,20 @@ def shortest_route_choice_at(
         return STOP
     unvisited = np.ones(len(graph), dtype=bool)
     unvisited[np.asarray(visited, dtype=np.int64)] = False
-    open_targets = [int(t) for t in targets if unvisited[int(t)]] if unvisited_targets else []
-    if open_targets:
-        near, d_open = nearest_target_at(graph, node, open_targets)
-        goal = near if np.isfinite(d_open) else goal
+    near = nearest_open_target(graph, node, targets, unvisited) if unvisited_targets else None
+    goal = goal if near is None else near
     first = first_unvisited_on_route(graph, int(node), goal, unvisited)
     return first if first >= 0 else exploration_choice_at(graph, node, targets, frontier=[])
+
+
+def nearest_open_target(graph: NavGraph, node: int, targets: Sequence[int], unvisited: np.ndarray) -> int | None:
+    """The target nearest ``node`` among those with ``unvisited`` set (lowest index on ties); None when no such
+    target is reachable (``env.route_unvisited_targets``: one the agent can still stop at)."""
+    open_targets = [int(t) for t in targets if unvisited[int(t)]]
+    if not open_targets:
+        return None
+    near, d = nearest_target_at(graph, node, open_targets)
+    return near if np.isfinite(d) else None
 
 
 def first_unvisited_on_route(graph: NavGraph, node: int, goal: int, unvisited: np.ndarray) -> int:
@@ -149,9 +157,8 @@ def nearest_unvisited_target(env: SoonEnv, rows: np.ndarray, goal: np.ndarray) -
     goal = goal.copy()
     for r in rows.tolist():
         n = int(env._size[r])
-        open_targets = env._is_target[r, :n] & (env._visit_hop[r, :n] == UNSEEN)
-        d = np.where(open_targets, env._graph[r].dist[int(env._node[r])], np.inf)
-        k = int(np.argmin(d))
-        if np.isfinite(d[k]):
-            goal[r] = k
+        targets = np.flatnonzero(env._is_target[r, :n])
+        near = nearest_open_target(env._graph[r], int(env._node[r]), targets, env._visit_hop[r, :n] == UNSEEN)
+        if near is not None:
+            goal[r] = near
     return goal
