@@ -57,3 +57,22 @@ def test_the_trainer_holds_freed_memory_unless_told_not_to(tmp_path: Path, monke
         )
         Trainer(cfg).lock.release()
         assert calls == expected, value
+
+
+def test_predict_holds_freed_memory_as_its_run_did(tmp_path: Path, monkeypatch) -> None:
+    import dataclasses
+
+    from soonav.training import predict as predicting
+    from soonav.training.run import Run
+
+    bench_dir = write_tiny_benchmark(tmp_path / "tiny")
+    calls: list[bool] = []
+    monkeypatch.setattr(memory, "hold_freed_memory", lambda: calls.append(True) or True)
+    for value, expected in ((True, [True]), (False, [])):
+        calls.clear()
+        run = Run.untrained_random()
+        run.config.train = dataclasses.replace(run.config.train, hold_freed_memory=value)
+        monkeypatch.setattr(predicting, "open_run", lambda *_, run=run: run)
+        out = tmp_path / f"sub-{value}.json"
+        predicting.predict("random", bench_dir / "FAO" / "val_unseen_house.json", out)
+        assert calls == expected and out.exists(), value

@@ -11,6 +11,7 @@ from soonav.data import Benchmark
 from soonav.errors import DataError
 from soonav.evaluation.submission import write_submission
 from soonav.evaluation.trajectory import Trajectory
+from soonav.training import memory
 from soonav.training.run import Run
 
 
@@ -49,6 +50,8 @@ def predict(
     for it in bench.items(split):
         bench.graphs.get(it.scan)  # a missing scan fails here, named
     run = open_run(agent_name, checkpoint)
+    if run.config.train.hold_freed_memory:  # as the run's trainer did (the same numbers, fewer page faults)
+        memory.hold_freed_memory()
     torch.manual_seed(seed)
     trajectories = run.predict(bench, split, groups=0, batch_size=batch_size, device=device, progress=True)
     write_submission(trajectories, out)
