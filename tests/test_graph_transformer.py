@@ -12,7 +12,7 @@ from test_training_fixtures import write_tiny_benchmark
 
 from soonav.agents import channel_words, make_agent
 from soonav.agents.graph_planner import GraphMemory
-from soonav.agents.graph_transformer import ExploredPaths, GraphTransformer
+from soonav.agents.graph_transformer import ExploredPaths, GraphTransformer, node_position_features
 from soonav.agents.language import available
 from soonav.agents.text import build_vocab
 from soonav.config import AgentConfig, ConfigError, FeatureConfig
@@ -97,6 +97,53 @@ def test_ablation_flags_change_the_model(setup) -> None:
     if available():
         pre = {n for n, _ in _agent(setup).named_parameters()}
         assert not any(n.startswith("language.") for n in pre) and {"adapter.0.weight", "name_proj.weight"} <= pre
+
+
+def test_node_positions_are_duets_features_of_the_map_seen_from_the_agent(setup) -> None:
+    _, env, episodes, _ = setup
+    agent = _agent(setup, pretrained_language=False, node_positions=True)
+    agent.eval()
+    obs = env.reset(episodes[:3])
+    agent.reset(episodes[:3])
+    with torch.no_grad():
+        agent.step(obs)
+        for _ in range(2):  # two moves: candidates seen from nodes other than the start, a route of several hops
+            obs, *_ = env.step(np.array([obs.cand_node[b, int(np.argmax(obs.cand_mask[b]))] for b in range(3)]))
+            agent.step(obs)
+    mem, n = agent.memory, agent.memory.size
+    metres, hops = agent.paths.read(n)
+    rows = np.arange(3)
+    cur = mem.current
+    feats = node_position_features(mem.position[:, :n], cur, obs.heading, metres[rows, cur], hops[rows, cur])
+    assert feats.shape == (3, n, 7)
+    for b in range(3):
+        graph = env.graph(b)
+        assert np.allclose(feats[b, cur[b]], [0, 1, 0, 1, 0, 0, 0])  # the agent's own node
+        for k in np.flatnonzero(obs.cand_mask[b]):  # a candidate: the heading and elevation the env gives it
+            slot = mem.slot_table[b, obs.cand_node[b, k]]
+            h, e = obs.cand_heading[b, k], obs.cand_elevation[b, k]
+            assert np.allclose(feats[b, slot, :4], [np.sin(h), np.cos(h), np.sin(e), np.cos(e)], atol=1e-5)
+            straight = np.linalg.norm(graph.positions[obs.cand_node[b, k]] - graph.positions[obs.node[b]])
+            assert feats[b, slot, 4] == pytest.approx(straight / 30.0, abs=1e-6)
+        for slot in range(mem.sizes[b]):  # the route's metres and hops over the explored edges
+            assert feats[b, slot, 5] == pytest.approx(min(metres[b, cur[b], slot], 30.0) / 30.0, abs=1e-6)
+            assert feats[b, slot, 6] == pytest.approx(hops[b, cur[b], slot] / 10.0, abs=1e-6)
+    assert (feats[:, :, 6] > 0.15).any()  # some slot two hops or more away: the route is not the edge
+    # the option adds its weights and changes the global branch's input; off, the model is as before
+    plain = {name for name, _ in _agent(setup, pretrained_language=False).named_parameters()}
+    assert {name for name, _ in agent.named_parameters()} - plain == {
+        "position_proj.0.weight", "position_proj.0.bias", "position_proj.1.weight", "position_proj.1.bias"
+    }  # fmt: skip
+    off = _agent(setup, pretrained_language=False)
+    off.eval()
+    agent.load_state_dict(off.state_dict(), strict=False)
+    assert not torch.allclose(*_first_logits(agent, env, episodes[:3]), *_first_logits(off, env, episodes[:3]))
+    with torch.no_grad():
+        agent.position_proj[0].weight.zero_()
+        agent.position_proj[0].bias.zero_()
+        agent.position_proj[1].weight.zero_()
+        agent.position_proj[1].bias.zero_()  # a zero embedding: the plain model's logits
+    assert torch.allclose(*_first_logits(agent, env, episodes[:3]), *_first_logits(off, env, episodes[:3]))
 
 
 def test_hidden_must_split_into_heads(setup) -> None:

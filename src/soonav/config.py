@@ -106,6 +106,10 @@ class AgentConfig:
     #: the category channels (``agents/target_name.py``; cross-entropy on the training target's category, weight
     #: 1); its probabilities replace the word-match relevance of the category channels. Off: as before
     target_name: bool = False
+    #: graph_transformer: DUET's position features of every map node, added to its token in the global branch
+    #: (``gmap_pos_fts``: the heading and elevation from the agent, relative to its heading, the straight-line and
+    #: the explored route's metres over 30 and the route's hops over 10). Off: the route metres only, as before
+    node_positions: bool = False
     #: greedy rollouts (DUET's end of an episode): on STOP or at the last decision, walk back to the visited node
     #: whose latest STOP probability is highest and stop there, pointing as it did from there. None: the agent's
     #: own (the graph transformer's is on, as DUET's; every other agent's off, as in its paper)

@@ -47,8 +47,31 @@ from soonav.env import Observation, SoonEnv
 
 #: Hop counts embedded in the attention bias (farther and unreachable share the last buckets).
 HOPS = 8
-#: Travel metres beyond which the bias no longer grows.
+#: Travel metres beyond which the bias no longer grows (and DUET's scale of metres in the position features).
 FAR = 30.0
+#: DUET's scale of hops in the position features (``MAX_STEP``).
+STEPS = 10.0
+
+
+def node_position_features(
+    position: np.ndarray, current: np.ndarray, heading: np.ndarray, metres: np.ndarray, hops: np.ndarray
+) -> np.ndarray:
+    """DUET's position features ``[R, N, 7]`` of the map slots seen from each agent's node (``gmap_pos_fts``):
+    sin and cos of the heading to the slot relative to the agent's ``heading [R]`` and of its elevation, the
+    straight-line metres over 30, and the explored route's metres and hops from the agent over 30 and 10.
+    ``position [R, N, 3]`` (slot positions), ``current [R]`` (the agent's slot), ``metres``/``hops [R, N]`` (from
+    the agent's slot; inf where no explored route: counted as 30 m and 10 hops). The agent's own slot: heading
+    and elevation 0."""
+    r = np.arange(len(position))
+    d = position - position[r, current][:, None, :]
+    line = np.linalg.norm(d, axis=2)
+    here = line < 1e-6
+    rel_heading = np.where(here, 0.0, np.arctan2(d[..., 0], d[..., 1]) - heading[:, None])
+    elevation = np.where(here, 0.0, np.arcsin(np.clip(d[..., 2] / np.maximum(line, 1e-8), -1.0, 1.0)))
+    route = np.where(np.isfinite(metres), metres, FAR) / FAR
+    steps = np.where(np.isfinite(hops), hops, STEPS) / STEPS
+    feats = [np.sin(rel_heading), np.cos(rel_heading), np.sin(elevation), np.cos(elevation), line / FAR, route, steps]
+    return np.stack(feats, axis=2).astype(np.float32)
 
 
 class ExploredPaths:
@@ -277,6 +300,8 @@ class GraphTransformer(LearnedAgent):
             self.target_name = TargetName(self._channels, self.names)
         self.visited_emb = nn.Embedding(2, h)
         self.travel_proj = nn.Linear(2, h)
+        # agent.node_positions: DUET's gmap_pos_embeddings (a linear map of the 7 features, then a layer norm)
+        self.position_proj = nn.Sequential(nn.Linear(7, h), nn.LayerNorm(h)) if cfg.node_positions else None
         self.stop_token = nn.Parameter(torch.zeros(h))
         self.global_layers = nn.ModuleList(CrossLayer(h, cfg.heads, cfg.dropout) for _ in range(cfg.graph_layers))
         self.metre_bias = nn.Parameter(torch.ones(cfg.heads))
@@ -399,6 +424,11 @@ class GraphTransformer(LearnedAgent):
         visited = torch.from_numpy(mem.visited[rows, :n]).to(dev)
         t = travel[..., None]
         nodes = feats + self.visited_emb(visited.long()) + self.travel_proj(torch.cat([t / 10.0, 1.0 / (1.0 + t)], 2))
+        if self.position_proj is not None:
+            where = node_position_features(
+                mem.position[rows, :n], cur, obs.heading[rows], metres[np.arange(r), cur], hops[np.arange(r), cur]
+            )
+            nodes = nodes + self.position_proj(torch.from_numpy(where).to(dev)) * valid[..., None]
 
         words = self.word_keys(rows)
         local, cand_logits = self.local_branch(obs, rows, views, cands, words[0], ctx_mask)

@@ -125,6 +125,7 @@ NEUTRAL_ADDITIONS = {
     ("agent", "return_to_best_stop"): None,
     ("env", "label_targets"): "viewpoints",
     ("agent", "target_name"): False,
+    ("agent", "node_positions"): False,
     ("agent", "greedy_travel_cost"): 0.0,  # greedy decisions only (evaluation): the weights train as before
     ("agent", "greedy_stop_offset"): 0.0,  # likewise
     ("agent", "stop_recognition"): "balanced",
