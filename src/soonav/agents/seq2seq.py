@@ -175,7 +175,10 @@ class Follower(LearnedAgent):
         k = cands.shape[2]
         cand_mask = torch.from_numpy(stack_padded([s["cand_view"] >= 0 for s in steps], False)).to(dev)
         here = self.stop_candidate(torch.cat(pooled))
-        logits = self.scorer(states, cands.view(t_n * b, k, h), cand_mask.view(t_n * b, k), here).view(t_n, b, k + 1)
+        # the real candidates only (an ended episode's rows and the padding are most of the [T, B, K] grid)
+        cr, cc = torch.nonzero(cand_mask.view(t_n * b, k), as_tuple=True)
+        entries = cands.view(t_n * b, k, h)[cr, cc]
+        logits = self.scorer.entries(states, entries, cr, cc, k, here).view(t_n, b, k + 1)
         values = self.value_head(states).view(t_n, b)
         # AuxRN's trajectory input, each step's mean view [B, H] (zero for ended episodes, as before); views are
         # kept at the acting rows only (the localisation loss reads the stops')
