@@ -4,12 +4,13 @@ A training iteration allocates and frees the same large tensors every step (a re
 16-35 MB). glibc serves each allocation above its mmap threshold (128 kB, raised only as far as the largest block
 freed so far) with a fresh ``mmap`` and hands it back on ``free``, and trims the heap's top past twice that, so
 every such tensor is faulted in again page by page: 9,000-42,000 minor page faults an iteration of the followers at
-batch 64 on fao-synth, 6-30x fewer held (``benchmarks/train.py`` counts them; the speed gain is inside this machine's
-swing, see the README's Speed table). With the
-threshold at :data:`MMAP_THRESHOLD` and the trim threshold at :data:`TRIM_THRESHOLD` the freed blocks stay in the
-heap and the next step re-uses them. ``train.hold_freed_memory`` turns it on for the process (the trainer and
-``evaluate_run`` call :func:`hold_freed_memory`); it changes no number a run computes, only how often the kernel maps
-memory in, and the process keeps its peak footprint between iterations instead of returning it (the peak itself is measured in
+batch 64 on fao-synth, 6-30x fewer held (``benchmarks/train.py`` counts them; the speed gain is inside this
+machine's swing, see the README's Speed table). With the threshold at :data:`MMAP_THRESHOLD` and the trim threshold
+at :data:`TRIM_THRESHOLD` the freed blocks stay in the heap and the next step re-uses them.
+
+``train.hold_freed_memory`` turns it on for the process (the trainer, ``evaluate_run`` and ``soonav predict`` call
+:func:`hold_freed_memory`); it changes no number a run computes, only how often the kernel maps memory in, and the
+process keeps its peak footprint between iterations instead of returning it (the peak itself is measured in
 ``benchmarks/train.py``). Other C libraries (musl, macOS) are left as they are.
 """
 
