@@ -235,13 +235,61 @@ def test_feature_dropout_drops_the_same_channels_through_the_episode(setup) -> N
 
 
 @pytest.mark.parametrize("name", LEARNED)
-def test_every_learned_agent_trains_with_feature_dropout(name, setup) -> None:
+@pytest.mark.parametrize("option", [{"feature_dropout": 0.3}, {"input_dropout": 0.4}])
+def test_every_learned_agent_trains_with_feature_dropout(name, option, setup) -> None:
+    """Either input dropout (``agent.feature_dropout``'s channels, ``agent.input_dropout``'s entries) trains."""
     _, _, env, episodes, _ = setup
-    agent = _agent(name, setup, feature_dropout=0.3)
+    agent = _agent(name, setup, **option)
     loss, _ = _loss(agent, env, episodes[:4])
     assert np.isfinite(loss.item())
     loss.backward()
-    assert agent.channel_mask is not None
+    assert (agent.channel_mask is not None) == ("feature_dropout" in option)
+
+
+@pytest.mark.parametrize("name", ["gbe", "graph_transformer"])
+def test_input_dropout_drops_nonzero_entries_afresh_at_every_step(name, setup) -> None:
+    """``agent.input_dropout`` (DUET's ``feat_dropout``): in training each encoding drops about ``p`` of the
+    panoramas' nonzero entries, scales the rest by ``1 / (1 - p)`` and draws again at the next step; the views
+    are those of the dense features with the same entries dropped; evaluation sees the features as they are."""
+    _, _, env, episodes, _ = setup
+    agent = _agent(name, setup, input_dropout=0.5)
+    batch = episodes[:4]
+    obs = env.reset(batch)
+    row, col, val = obs.pano_table.nonzeros(obs.pano_rows)
+    assert len(val) > 50
+    agent.eval()
+    agent.reset(batch)
+    assert np.array_equal(agent.drop_inputs((row, col, val))[2], val)
+    plain = agent.encode(obs)[0]  # the shared encoders' views (the graph transformer adds the names to these)
+    agent.train()
+    agent.reset(batch)
+    torch.manual_seed(5)
+    first = agent.drop_inputs((row, col, val))[2]
+    second = agent.drop_inputs((row, col, val))[2]
+    for dropped in (first, second):
+        assert np.allclose(np.where(dropped == 0, 0.0, dropped / val), np.where(dropped == 0, 0.0, 2.0))
+        assert 0.35 < (dropped == 0).mean() < 0.65
+    assert not np.array_equal(first == 0, second == 0)  # a fresh draw
+    everyone = np.arange(len(batch))
+    encode = (lambda: agent.perceive(obs, everyone)) if name == "graph_transformer" else (lambda: agent.encode(obs))
+    torch.manual_seed(6)
+    views = encode()[0]
+    torch.manual_seed(6)
+    kept = agent.drop_inputs((row, col, val))[2]
+    dense = np.zeros((len(batch) * 36, agent.feature_dim), dtype=np.float32)
+    dense[row, col] = kept
+    pano = torch.from_numpy(dense.reshape(len(batch), 36, -1))
+    if agent.grounding is not None:
+        pano = torch.cat([pano, agent.grounding(pano, agent.relevance)], dim=2)
+    expected = agent.views.proj[0](pano).tanh()
+    if name == "graph_transformer":  # the names of what each view shows, from the same kept entries
+        names = torch.tanh(torch.from_numpy(dense).view(len(batch), 36, -1) @ agent.name_proj(agent.names))
+        expected = expected + names
+        plain = plain + torch.tanh(torch.from_numpy(obs.pano) @ agent.name_proj(agent.names))
+    assert torch.allclose(views, expected, atol=1e-5)
+    assert not torch.allclose(views, plain, atol=1e-3)
+    with pytest.raises(ConfigError, match="input_dropout"):
+        validate(RunConfig(agent=AgentConfig(input_dropout=1.0)))
 
 
 @pytest.mark.parametrize("on", [True, False])

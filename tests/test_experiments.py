@@ -473,7 +473,8 @@ def test_a_later_option_at_its_neutral_value_keeps_every_run_name(tmp_path) -> N
               ("agent", "greedy_travel_cost"): 0.5, ("agent", "greedy_stop_offset"): -1.0,
               ("agent", "stop_recognition"): "natural", ("train", "weight_average"): 0.99,
               ("agent", "a2c_stop"): False, ("agent", "sampled_stop_on_label"): True,
-              ("env", "route_unvisited_targets"): True, ("agent", "node_positions"): True}  # fmt: skip
+              ("env", "route_unvisited_targets"): True, ("agent", "node_positions"): True,
+              ("agent", "input_dropout"): 0.4}  # fmt: skip
     assert set(others) == set(NEUTRAL_ADDITIONS)
     for (section, key), neutral in NEUTRAL_ADDITIONS.items():
         older = {**config, section: {k: v for k, v in config[section].items() if k != key}}

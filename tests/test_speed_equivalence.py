@@ -100,10 +100,12 @@ def test_greedy_runs_equal_the_reference(setup, name) -> None:
 
 
 @pytest.mark.parametrize("name", ["speaker_follower", "gbe"])
-def test_replay_reuses_the_rollouts_dropout_masks(setup, name) -> None:
-    """Sampled with dropout on: the replayed logits are the ones the actions were drawn from."""
+@pytest.mark.parametrize("dropout", [{"dropout": 0.3}, {"input_dropout": 0.4}])
+def test_replay_reuses_the_rollouts_dropout_masks(setup, name, dropout) -> None:
+    """Sampled with dropout on (``agent.dropout``'s masks, ``agent.input_dropout``'s dropped inputs): the replayed
+    logits are the ones the actions were drawn from."""
     _, env, episodes, _ = setup
-    fast, _ = pair(name, setup, dropout=0.3)
+    fast, _ = pair(name, setup, **dropout)
     fast.train()
     steps = []
     original = fast.step

@@ -46,6 +46,10 @@ class AgentConfig:
     #: each episode drops each view-feature channel with this probability, the same channels in every view and
     #: step of the episode (the rest scaled by 1 / (1 - p)), so the agent cannot lean on one house's exact features.
     feature_dropout: float = 0.0
+    #: DUET's ``feat_dropout`` (ours 0: off): in training each step drops every nonzero entry of its panoramas'
+    #: view features with this probability (the rest scaled by 1 / (1 - p)), a fresh draw at every step; the
+    #: sparse form of standard dropout on the input features (a zero entry stays zero either way).
+    input_dropout: float = 0.0
     max_words: int = 80
     granularity: str = "full"  # name | name_attr_rel | region | full
     use_vision: bool = True
@@ -390,6 +394,8 @@ def validate(config: Any) -> None:
             raise ConfigError(f"agent.dropout must be in [0, 1), not {a.dropout}")
         if not (math.isfinite(a.feature_dropout) and 0.0 <= a.feature_dropout < 1.0):
             raise ConfigError(f"agent.feature_dropout must be in [0, 1), not {a.feature_dropout}")
+        if not (math.isfinite(a.input_dropout) and 0.0 <= a.input_dropout < 1.0):
+            raise ConfigError(f"agent.input_dropout must be in [0, 1), not {a.input_dropout}")
         if not (math.isfinite(a.random_stop) and 0.0 <= a.random_stop <= 1.0):
             raise ConfigError(f"agent.random_stop must be in [0, 1], not {a.random_stop}")
         if not (math.isfinite(a.explore_stop_area) and 0.0 < a.explore_stop_area <= 1.0):

@@ -611,11 +611,23 @@ class LearnedAgent(Agent):
         mask = self.replay_mask(name, x)
         return x * mask if mask is not None else x
 
+    def drop_inputs(
+        self, sparse: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """``agent.input_dropout`` (DUET's ``feat_dropout``): the panoramas' nonzeros ``(row, channel, value)``
+        with each value dropped with probability ``p`` and the rest scaled by ``1 / (1 - p)``, a fresh draw per
+        call, in training only (the replay reads the values :meth:`record_inputs` recorded, so it sees the same)."""
+        p = self.config.input_dropout
+        if not self.training or p <= 0 or not len(sparse[2]):
+            return sparse
+        keep = dropout_mask((len(sparse[2]),), p).numpy()
+        return sparse[0], sparse[1], (sparse[2] * keep).astype(np.float32, copy=False)
+
     def record_inputs(self, obs: Observation) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The step's sparse panoramas and candidate angles, recorded for the replay when tracing."""
         d = self.feature_dim
         angle4 = np.ascontiguousarray(obs.cand_feature[:, :, d : d + 4])
-        sparse = obs.pano_table.nonzeros(obs.pano_rows)
+        sparse = self.drop_inputs(obs.pano_table.nonzeros(obs.pano_rows))
         if self.trace is not None:
             self.trace.steps.append(
                 {"sparse": sparse, "cand_view": obs.cand_view, "angle4": angle4, "active": ~obs.done}

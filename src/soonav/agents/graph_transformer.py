@@ -389,6 +389,8 @@ class GraphTransformer(LearnedAgent):
                 named = torch.tanh(torch.cat([pre, pre.new_zeros(1, pre.shape[1])]))  # padding: the zero row
                 at = torch.from_numpy(np.where(cand_rows >= 0, cand_rows, n)).to(dev)
                 return views + named[:n].view(views.shape), cands + named[at].view(cands.shape)
+            if self.training and self.config.input_dropout > 0:
+                raise ValueError("agent.input_dropout drops the nonzeros the packed path reads: set packed = True")
             pano = torch.from_numpy(self.masked_features(obs.pano)[rows]).to(self.device)
             feats = self.masked_features(np.ascontiguousarray(obs.cand_feature[:, :, :d]))[rows]
             feats = torch.from_numpy(feats).to(self.device)

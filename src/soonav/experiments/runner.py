@@ -117,6 +117,7 @@ def run_config(
 #: digest at that value, so adding an option does not rename (and so retrain) every finished run.
 NEUTRAL_ADDITIONS = {
     ("agent", "feature_dropout"): 0.0,
+    ("agent", "input_dropout"): 0.0,
     ("train", "lr_schedule"): "constant",
     ("train", "lr_warmup"): 0,
     ("train", "keep_every"): 0,
