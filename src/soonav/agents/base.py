@@ -703,7 +703,8 @@ class LearnedAgent(Agent):
 
     def visual(self, obs: Observation) -> tuple[torch.Tensor, torch.Tensor]:
         """The panorama ``[B, 36, V]`` and candidate features ``[B, K, V + A]`` as tensors (vision ablation
-        applied; ``V = view_dim``: the features, then their grounding in the words when on)."""
+        applied; ``V = view_dim``: the features, then their grounding in the words when on). The dense form the
+        reference agents read: ``agent.input_dropout`` acts on the sparse path only (:meth:`drop_inputs`)."""
         d = self.feature_dim
         pano = torch.from_numpy(self.masked_features(obs.pano)).to(self.device)
         feature = obs.cand_feature
