@@ -172,21 +172,23 @@ def test_a_report_says_how_long_its_runs_trained_overrides_included(tmp_path):
     from soonav.experiments.report import trained_length
     from soonav.experiments.runner import RunResult
 
-    def run(name: str, *overrides: str, scored_only: bool = False) -> RunResult:
+    def run(name: str, *overrides: str, scored_only: bool = False, agent: str = "gbe") -> RunResult:
         folder = tmp_path / name
         folder.mkdir()
         config = apply_overrides(RunConfig(), [*BUDGETS["short"].overrides(), *overrides])
         (folder / "config.json").write_text(json.dumps(to_dict(config)))
-        return RunResult(Variant(name, "gbe"), 0, folder, {}, scored_only=scored_only)
+        return RunResult(Variant(name, agent), 0, folder, {}, scored_only=scored_only)
 
     short = BUDGETS["short"]
     plain = run("plain")
-    assert trained_length([plain], short) == "Budget `short`: 300 iterations of batch 16 per run"
+    assert trained_length([plain], short) == "Budget `short`: 300 iterations of batch 48 per run"
+    floor = run("floor", "train.iterations=0", agent="explorer")  # a hand-written agent trains nothing
+    assert trained_length([plain, floor], short) == trained_length([plain], short)
     longer = run("longer", "train.iterations=375", "train.batch_size=64", "train.lr_schedule=cosine")
     assert trained_length([longer], short) == (
         "Budget `short` changed by the recipe's overrides: 375 iterations of batch 64, cosine learning rate per run"
     )
-    assert "300 iterations of batch 16; 375 iterations" in trained_length([plain, longer], short)
+    assert "300 iterations of batch 48; 375 iterations" in trained_length([plain, longer], short)
     scored = run("scored", "train.iterations=7", scored_only=True)  # another row's model: not a run of its own
     assert trained_length([plain, scored], short) == trained_length([plain], short)
 
@@ -199,6 +201,7 @@ def test_the_speaker_stage_trains_its_own_iterations(tmp_path):
     follower = run_config(Variant("SF", "speaker_follower"), 0, tmp_path, tmp_path, short, [])
     speaker = run_config(Variant("speaker", "speaker"), 0, tmp_path, tmp_path, short, [])
     assert follower.train.iterations == 300 and speaker.train.iterations == short.speaker_iterations == 900
+    assert follower.train.batch_size == 48 and speaker.train.batch_size == short.speaker_batch_size == 16
     tiny = BUDGETS["tiny"]  # no speaker budget of its own: the row's
     assert run_config(Variant("speaker", "speaker"), 0, tmp_path, tmp_path, tiny, []).train.iterations == 4
 

@@ -361,8 +361,7 @@ def test_fused_encoder_equals_the_dense_layers(dense_views: bool, monkeypatch) -
     dense layers, padded candidates and views without any nonzero included."""
     from soonav.agents import encoders
 
-    for limit in ("DENSE_ABOVE", "DENSE_ABOVE_NO_GRAD"):
-        monkeypatch.setattr(encoders, limit, 0.0 if dense_views else 1.0)
+    monkeypatch.setattr(encoders, "DENSE_ABOVE", 0.0 if dense_views else 1.0)
     torch.manual_seed(0)
     rows, d, h, angle = 10, 6, 5, 8
     views, cands = torch.nn.Linear(d, h), torch.nn.Linear(d + angle, h)
@@ -374,8 +373,14 @@ def test_fused_encoder_equals_the_dense_layers(dense_views: bool, monkeypatch) -
     assert torch.allclose(view, torch.tanh(views(x)), atol=TOL)
     picked = torch.cat([x, torch.zeros(1, d)])[torch.from_numpy(np.where(cand_rows >= 0, cand_rows, rows))]
     tiled = torch.from_numpy(angle4).repeat(1, angle // 4)
-    assert torch.allclose(cand, torch.tanh(cands(torch.cat([picked, tiled], 1))), atol=TOL)
-    with torch.no_grad():  # a rollout's steps: the other limit
+    dense_cand = torch.tanh(cands(torch.cat([picked, tiled], 1)))
+    assert torch.allclose(cand, dense_cand, atol=TOL)
+    weight = torch.randn(rows, h)  # the weight gradients (the bag's own backward) equal the dense layers'
+    got = torch.autograd.grad((view * weight).sum() + cand.sum(), (views.weight, cands.weight))
+    want = torch.autograd.grad((torch.tanh(views(x)) * weight).sum() + dense_cand.sum(), (views.weight, cands.weight))
+    for g, w in zip(got, want, strict=True):
+        assert torch.allclose(g, w, atol=TOL)
+    with torch.no_grad():  # a rollout's steps
         again = encoders.fused_encode(views, cands, encoders.sparse_rows(x.numpy()), rows, cand_rows, angle4)
     assert torch.allclose(again[0], view, atol=TOL) and torch.allclose(again[1], cand, atol=TOL)
 
@@ -523,8 +528,7 @@ def test_speakers_sparse_panoramas_equal_the_dense_encoding(setup, dense_product
     from soonav.agents.speaker import SpeakerModel, reference_inputs, squash, walk
     from soonav.scenes import geometry
 
-    for limit in ("DENSE_ABOVE", "DENSE_ABOVE_NO_GRAD"):
-        monkeypatch.setattr(encoders, limit, 0.0 if dense_product else 1.0)
+    monkeypatch.setattr(encoders, "DENSE_ABOVE", 0.0 if dense_product else 1.0)
     features, env, episodes, vocab = setup
     batch = episodes[:6]
     paths, directions, valid = reference_inputs(batch)

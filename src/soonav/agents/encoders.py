@@ -195,11 +195,10 @@ def sparse_rows(features: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return row, col, features[row, col]
 
 
-#: Fraction of nonzero view features above which a dense matmul beats the bag, with gradients (measured on one
-#: core; the bag's backward writes a dense weight gradient row by row) and without (a rollout's steps: the bag's
-#: forward alone, faster than the dense product up to 30% nonzeros on an AVX2 core, [576, 132] x 128).
-DENSE_ABOVE = 0.03
-DENSE_ABOVE_NO_GRAD = 0.25
+#: Fraction of nonzero view features above which one dense matmul beats the bag's forward (measured on one AVX2
+#: core, [576, 132] x 128: the bag is faster up to 30% nonzeros; [24588, 132] x 128 at 5%: 1.1 against 17.2 ms).
+#: With gradients the bag's forward is kept and the weight gradient is the dense product's (:class:`_BagProduct`).
+DENSE_ABOVE = 0.25
 
 
 def bag_weight(layer: nn.Linear, stop: int) -> torch.Tensor:
@@ -216,6 +215,28 @@ def bag_weight(layer: nn.Linear, stop: int) -> torch.Tensor:
     return held[1]
 
 
+class _BagProduct(torch.autograd.Function):
+    """``x @ table`` of sparse rows ``x`` (not differentiated): the bag's forward, and the weight gradient
+    ``x^T g`` as a sparse-dense product over the nonzeros (one thread, ``[24588, D]`` rows, H = 128: D = 132 at 5%
+    nonzeros 5.5 ms against the dense product's 12.2 and the bag's own backward's 17.9; D = 301 at 1%, 3.0 against
+    25.8 and 11.6)."""
+
+    @staticmethod
+    def forward(ctx, table, row, index, weights, offsets, rows, bag):  # noqa: ANN001, ANN205 - autograd's signature
+        ctx.sparse = (row, index, weights, rows)
+        ctx.table_shape = table.shape
+        return F.embedding_bag(index, bag.detach(), offsets, mode="sum", per_sample_weights=weights)
+
+    @staticmethod
+    def backward(ctx, grad):  # noqa: ANN001, ANN205
+        row, index, weights, rows = ctx.sparse
+        at = torch.stack([index, torch.from_numpy(row).to(index.device)])
+        x_t = torch.sparse_coo_tensor(
+            at, weights, (ctx.table_shape[0], rows), is_coalesced=False, check_invariants=False
+        )
+        return torch.sparse.mm(x_t, grad), None, None, None, None, None, None
+
+
 def nonzeros_product(
     table: torch.Tensor,
     row: np.ndarray,
@@ -227,17 +248,21 @@ def nonzeros_product(
 ) -> torch.Tensor:
     """``x @ table`` (``table [D, H]``) of ``rows`` feature rows given by their nonzeros (``row`` ascending,
     channels ``index``, values ``weights``; ``offsets`` each row's first nonzero): an ``EmbeddingBag`` with
-    per-sample weights (over ``bag_table()``, the table laid out for the bag kernel, when given), or one dense
-    product when the nonzeros are more than :data:`DENSE_ABOVE` of the entries (:data:`DENSE_ABOVE_NO_GRAD`
-    outside autograd). ``[rows, H]``."""
+    per-sample weights (over ``bag_table()``, the table laid out for the bag kernel, when given; with gradients
+    of ``table`` the :class:`_BagProduct`), or one dense product when the nonzeros are more than
+    :data:`DENSE_ABOVE` of the entries. ``[rows, H]``."""
     d = table.shape[0]
-    dense_above = DENSE_ABOVE if torch.is_grad_enabled() and table.requires_grad else DENSE_ABOVE_NO_GRAD
-    if len(weights) > dense_above * rows * d:
+    weights = weights.to(table.dtype)
+    if len(weights) > DENSE_ABOVE * rows * d:
         dense = torch.zeros(rows, d, device=table.device, dtype=table.dtype)
-        dense[torch.from_numpy(row).to(table.device), index] = weights.to(table.dtype)
+        dense[torch.from_numpy(row).to(table.device), index] = weights
         return dense @ table
+    if torch.is_grad_enabled() and table.requires_grad and not weights.requires_grad:
+        with torch.no_grad():
+            bag = table.contiguous() if bag_table is None else bag_table()
+        return _BagProduct.apply(table, row, index, weights, offsets, rows, bag)
     bag = table if bag_table is None else bag_table()
-    return F.embedding_bag(index, bag, offsets, mode="sum", per_sample_weights=weights.to(table.dtype))
+    return F.embedding_bag(index, bag, offsets, mode="sum", per_sample_weights=weights)
 
 
 def sparse_product(

@@ -94,6 +94,8 @@ class Budget:
     #: descriptions is 1.11-1.21 at 300 iterations against 0.93-0.94 at 900 (other items' 1.25-1.45 and
     #: 1.42-1.56), and it writes 260-624 distinct descriptions for 4,000 paths against 771-1,006.
     speaker_iterations: int | None = None
+    #: The speaker stage's batch (None: ``batch_size``).
+    speaker_batch_size: int | None = None
     #: ``train.lr_schedule``. GBE on fao-reverie, 3,000 iterations, 2 seeds (``results/long-training-gbe-fao-reverie``):
     #: with cosine decay SR on val_unseen_house at 3,000 is above 1,000 by +4.5 and +4.3 (both separated) and the
     #: last model is the best scored; at a constant 1e-3 it dips at 2,000 (-2.5 against 1,000, separated).
@@ -102,11 +104,12 @@ class Budget:
     def overrides(self, speaker: bool = False) -> tuple[str, ...]:
         """Trainer overrides for this budget (``speaker``: for the speaker stage, its own iterations)."""
         iterations = self.speaker_iterations if speaker and self.speaker_iterations else self.iterations
+        batch = self.speaker_batch_size if speaker and self.speaker_batch_size else self.batch_size
         return (
             "train.optimizer=adam",
             "train.lr=1e-3",
             f"train.iterations={iterations}",
-            f"train.batch_size={self.batch_size}",
+            f"train.batch_size={batch}",
             f"train.eval_every={self.eval_every}",
             f"train.eval_max_episodes={self.eval_max_episodes}",
             f"train.checkpoint_every={self.eval_every}",
@@ -116,20 +119,23 @@ class Budget:
 
 BUDGETS = {
     "tiny": Budget("tiny", "tiny", iterations=4, batch_size=4, eval_every=2, eval_max_episodes=8, minutes=1.5),
-    # short: 300 x 16 episodes. The demo (table3's paper rows and the speaker stage) took 8.3 min on 2 idle cores
-    # after the followers' steps over the acting episodes (10.3 at 0761af9; 16.5 at c59ec73 with a 300-iteration
-    # speaker, before issue 15's GCN and replay changes): the 900-iteration speaker 2m01s, GBE 2m20s, GBE w/o GE
-    # 2m21s, RCM 2m38s, AuxRN 2m11s, Speaker-Follower 2m02s, two at a time. Issue 15's target is 10 minutes at 3x
-    # these episodes.
+    # short: 300 x 48 episodes (issue 15: 3x the 300 x 16 of every `short` report made before 2026-12-24), the
+    # speaker stage 900 x 16. The demo (table3's paper rows and the speaker stage, two runs at a time, the houses
+    # cached) took 7.4 min on 2 idle cores (the speaker 0m58s, GBE 2m41s, GBE w/o GE 2m22s, RCM 2m49s, AuxRN 2m20s,
+    # Speaker-Follower 2m15s; evaluations under 30 s of a run), and 9.6 min an hour earlier with the parent commit's
+    # code in a slower phase of the same machine (its speed swings up to 2x); at 300 x 16 it took 8.3. Batches of 48
+    # at the same 300 updates: a step costs about 2x, not 3x, a batch-16 one (batch 64 trains about 2x the
+    # episodes/s of batch 16; at equal episodes 64 scored as 16 did, results/batch-size-fao-reverie).
     "short": Budget(
         "short",
         "default",
         iterations=300,
-        batch_size=16,
+        batch_size=48,
         eval_every=150,
         eval_max_episodes=120,
-        minutes=9,
+        minutes=10,
         speaker_iterations=900,
+        speaker_batch_size=16,
     ),
     # long: 3,000 x 16 = 48k episodes, 12 epochs of fao-synth's 4,000 training episodes, at the constant rate: the
     # fao-synth budget for the final tables. At `short` the baselines are still climbing: val_unseen_house SR / SPL,

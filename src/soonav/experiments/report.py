@@ -7,6 +7,7 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+from soonav.agents import learns
 from soonav.data import Benchmark
 from soonav.datasets.fao import fao_episodes
 from soonav.datasets.stats import dataset_stats, format_stats_table
@@ -383,12 +384,12 @@ def partial_note(rows: Sequence[dict], missing: Sequence[str], per_row: int) -> 
 
 def trained_length(results: Sequence[RunResult], budget: Budget) -> str:
     """How long the runs trained, from their own configs: the budget's iterations and batch when every run trained
-    those, else each length the runs trained (overrides given to the recipe change them; the speaker stages and the
-    rows scored on another row's model are not runs here)."""
+    those, else each length the runs trained (overrides given to the recipe change them; the speaker stages, the
+    rows scored on another row's model and the hand-written agents, which train nothing, are not runs here)."""
     lengths = set()
     for r in results:
         path = Path(r.run_dir) / "config.json"
-        if not r.scored_only and path.exists():
+        if not r.scored_only and learns(r.variant.agent) and path.exists():
             t = read_json(path).get("train", {})
             lengths.add(
                 (int(t.get("iterations", 0)), int(t.get("batch_size", 0)), str(t.get("lr_schedule", "constant")))
