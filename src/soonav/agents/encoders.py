@@ -197,7 +197,7 @@ def sparse_rows(features: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 #: Fraction of nonzero view features above which one dense matmul beats the bag's forward (measured on one AVX2
 #: core, [576, 132] x 128: the bag is faster up to 30% nonzeros; [24588, 132] x 128 at 5%: 1.1 against 17.2 ms).
-#: With gradients the bag's forward is kept and the weight gradient is the dense product's (:class:`_BagProduct`).
+#: With gradients too: the bag's forward, and the weight gradient over the nonzeros (:class:`_BagProduct`).
 DENSE_ABOVE = 0.25
 
 

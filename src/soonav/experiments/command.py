@@ -68,7 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--beyond-paper",
         dest="paper_rows_only",
         action="store_false",
-        help="also train the rows beyond the paper (the graph transformer: about 20 more minutes)",
+        help="also train the rows beyond the paper (the graph transformer: about 10 more minutes)",
     )
     d.add_argument("overrides", nargs="*")
     d.set_defaults(
@@ -143,7 +143,7 @@ def run_demo(args: argparse.Namespace) -> int:
         f"soonav demo: generates the fao-synth houses on first use, trains {len(trained)} agents ({', '.join(trained)}; "
         f"{' and '.join(untrained)} need no training) for {budget.iterations} iterations each, evaluates every split "
         f"and prints the paper's Table 3. Expected: about {budget.minutes:.0f} minutes on 2 CPU cores"
-        f"{'' if args.paper_rows_only else ' plus about 20 for the rows beyond the paper'}. "
+        f"{'' if args.paper_rows_only else ' plus about 10 for the rows beyond the paper'}. "
         f"Output: {args.out}/report.md",
         flush=True,
     )

@@ -102,7 +102,7 @@ class Budget:
     lr_schedule: str = "constant"
 
     def overrides(self, speaker: bool = False) -> tuple[str, ...]:
-        """Trainer overrides for this budget (``speaker``: for the speaker stage, its own iterations)."""
+        """Trainer overrides for this budget (``speaker``: for the speaker stage, its own iterations and batch)."""
         iterations = self.speaker_iterations if speaker and self.speaker_iterations else self.iterations
         batch = self.speaker_batch_size if speaker and self.speaker_batch_size else self.batch_size
         return (
@@ -122,8 +122,9 @@ BUDGETS = {
     # short: 300 x 48 episodes (issue 15: 3x the 300 x 16 of every `short` report made before 2026-12-24), the
     # speaker stage 900 x 16. The demo (table3's paper rows and the speaker stage, two runs at a time, the houses
     # cached) took 7.4 min on 2 idle cores (the speaker 0m58s, GBE 2m41s, GBE w/o GE 2m22s, RCM 2m49s, AuxRN 2m20s,
-    # Speaker-Follower 2m15s; evaluations under 30 s of a run), and 9.6 min an hour earlier with the parent commit's
-    # code in a slower phase of the same machine (its speed swings up to 2x); at 300 x 16 it took 8.3. Batches of 48
+    # Speaker-Follower 2m15s; evaluations under 30 s of a run) and 8.4 an hour later (the same table to the last
+    # digit), 9.6 min with the parent commit's code half an hour before, in a slower phase of the same machine (its
+    # speed swings up to 2x); at 300 x 16 it took 8.3. Batches of 48
     # at the same 300 updates: a step costs about 2x, not 3x, a batch-16 one (batch 64 trains about 2x the
     # episodes/s of batch 16; at equal episodes 64 scored as 16 did, results/batch-size-fao-reverie).
     "short": Budget(
