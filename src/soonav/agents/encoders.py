@@ -316,10 +316,9 @@ def fused_encode(
     cand_offsets = np.cumsum(lens) - lens
     pick = np.repeat(starts[np.maximum(cand_rows, 0)] - cand_offsets, lens) + np.arange(lens.sum())
     pick = torch.from_numpy(pick).to(device)
-    cand_pre = F.embedding_bag(
-        index[pick], bag_weight(cands, d), torch.from_numpy(cand_offsets).to(device), mode="sum",
-        per_sample_weights=weights[pick],
-    )  # fmt: skip
+    cand_row = np.repeat(np.arange(len(cand_rows)), lens)
+    cand_offsets_t = torch.from_numpy(cand_offsets).to(device)
+    cand_pre = sparse_product(cands, d, cand_row, index[pick], weights[pick], cand_offsets_t, len(cand_rows))
     if grounding is not None and relevance is not None and batch_of_row is not None:
         b = torch.from_numpy(batch_of_row[row]).to(device)
         per = weights * relevance[b, index]

@@ -124,9 +124,9 @@ BUDGETS = {
     # cached) took 7.4 min on 2 idle cores (the speaker 0m58s, GBE 2m41s, GBE w/o GE 2m22s, RCM 2m49s, AuxRN 2m20s,
     # Speaker-Follower 2m15s; evaluations under 30 s of a run) and 8.4 an hour later (the same table to the last
     # digit), 9.6 min with the parent commit's code half an hour before, in a slower phase of the same machine (its
-    # speed swings up to 2x); at 300 x 16 it took 8.3. Batches of 48
-    # at the same 300 updates: a step costs about 2x, not 3x, a batch-16 one (batch 64 trains about 2x the
-    # episodes/s of batch 16; at equal episodes 64 scored as 16 did, results/batch-size-fao-reverie).
+    # speed swings up to 2x); at 300 x 16 it took 8.3. Batches of 48 at the same 300 updates: a step costs about
+    # 2x, not 3x, a batch-16 one (batch 64 trains about 2x the episodes/s of batch 16; at equal episodes 64 scored as
+    # 16 did, results/batch-size-fao-reverie).
     "short": Budget(
         "short",
         "default",
