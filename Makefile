@@ -29,6 +29,7 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/graphs.py
 	$(BIN)/python benchmarks/env.py
+	$(BIN)/python benchmarks/explored_paths.py
 	$(BIN)/python benchmarks/train.py
 
 clean:

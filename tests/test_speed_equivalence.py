@@ -441,6 +441,25 @@ def test_fast_tanh_equals_torch_tanh_values_and_gradients(size: int, kernel: str
     assert torch.allclose(tanh(strided), torch.tanh(strided), atol=1e-6)
 
 
+def test_fast_embedding_equals_nn_embedding_values_gradients_and_state() -> None:
+    """The index_select lookup: the same values and weight gradient as ``nn.Embedding`` (a small table read at
+    many entries, the graph transformer's hop buckets), the same initial weights and state dict keys."""
+    from soonav.agents.fast_ops import Embedding
+
+    torch.manual_seed(0)
+    fast = Embedding(10, 4)
+    torch.manual_seed(0)
+    ref = torch.nn.Embedding(10, 4)
+    assert torch.equal(fast.weight, ref.weight) and list(fast.state_dict()) == list(ref.state_dict())
+    index = torch.randint(0, 10, (3, 7, 7))
+    g = torch.randn(3, 7, 7, 4)
+    fast(index).backward(g)
+    ref(index).backward(g)
+    assert torch.equal(fast(index), ref(index)) and fast(index).shape == (3, 7, 7, 4)
+    assert torch.allclose(fast.weight.grad, ref.weight.grad, atol=1e-5)
+    assert fast.weight.grad.abs().sum() > 0
+
+
 def test_fast_tanh_kernel_follows_the_cpu() -> None:
     """NumPy's kernel only where NumPy dispatches AVX-512 (elsewhere it is as slow as torch's)."""
     import numpy as _np

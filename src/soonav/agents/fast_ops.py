@@ -1,4 +1,5 @@
-"""Faster drop-ins for two PyTorch CPU kernels the agents run at every step: ``tanh`` and dropout masks.
+"""Faster drop-ins for PyTorch CPU kernels the agents run at every step: ``tanh``, dropout masks and small
+embedding tables' lookups.
 
 PyTorch's CPU ``tanh`` kernel runs at about 4 ns an element on one core (244-285 us for a replay-sized
 ``[576, 128]`` tensor, on an AVX-512 and an AVX2-only machine). NumPy's vectorised float32 ``tanh`` runs at
@@ -12,6 +13,12 @@ elsewhere, and on other devices or dtypes, it is ``torch.tanh``.
 Dropout masks from ``bernoulli_`` (or ``torch.rand``) cost 8-10 ns an element on one core, from NumPy's
 PCG64 generator about 2 ns: :func:`dropout_mask` draws them there, seeded from torch's default generator
 (a seeded run draws the same masks again); :class:`Dropout` and :class:`Tanh` are the modules.
+
+An ``nn.Embedding``'s backward on a CPU sorts the indices (``embedding_dense_backward``): for a table of a few
+rows looked up at every entry of a large index (the graph transformer's hop buckets ``[R, N, N]`` into 10 rows,
+its visited flags into 2) it costs about 5x ``index_select``'s, whose backward adds the rows in one pass
+(``index_add``; [64, 61, 61] indices into [10, 4]: 18.6 against 3.5 ms forward and backward). :class:`Embedding`
+looks up by ``index_select`` (the same values and weight gradient, to float rounding).
 """
 
 from __future__ import annotations
@@ -111,3 +118,14 @@ class Tanh(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return tanh(x)
+
+
+class Embedding(nn.Embedding):
+    """``nn.Embedding`` looked up by ``index_select`` (see the module docstring; the same parameters and state
+    dict). Only without ``padding_idx``, ``max_norm`` and sparse gradients, which it does not implement."""
+
+    def __init__(self, num_embeddings: int, embedding_dim: int):
+        super().__init__(num_embeddings, embedding_dim)
+
+    def forward(self, index: torch.Tensor) -> torch.Tensor:
+        return self.weight.index_select(0, index.reshape(-1)).view(*index.shape, self.embedding_dim)

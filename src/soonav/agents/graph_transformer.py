@@ -35,7 +35,7 @@ from torch.nn import functional as F
 
 from soonav.agents.base import LearnedAgent, StepOutput, scatter_rows
 from soonav.agents.encoders import CandidateEncoder, WordGrounding, nonzeros_product
-from soonav.agents.fast_ops import Dropout
+from soonav.agents.fast_ops import Dropout, Embedding
 from soonav.agents.gbe import candidate_positions
 from soonav.agents.graph_planner import GraphMemory
 from soonav.agents.language import DIM, PretrainedText
@@ -76,7 +76,7 @@ def node_position_features(
 
 class ExploredPaths:
     """Shortest travel metres and hop counts between the slots of the explored graphs, kept exact
-    as edges are added (one ``min`` update of the whole matrix per new edge)."""
+    as edges are added (one ``min`` update of each episode's matrix per step)."""
 
     def __init__(self, batch: int):
         self.batch = batch
@@ -95,29 +95,32 @@ class ExploredPaths:
             setattr(self, name, grown)
 
     def add(self, memory: GraphMemory) -> None:
-        """Add the edges of the memory's last update (current node to each candidate): the j-th new edge of
-        every episode at once, so each episode's edges go in in their order (its result as one by one)."""
+        """Add the edges of the memory's last update: in each episode, from its current node ``u`` to each
+        candidate ``v_j`` (length ``c_j``). Every new edge ends at ``u``, and a shortest path passes ``u`` at most
+        once, so it uses new edges only next to ``u``: with ``d`` the distances before, the distance to ``u``
+        becomes ``d'(x, u) = min(d(x, u), min_j d(x, v_j) + c_j)`` and every other one ``d'(x, y) = min(d(x, y),
+        d'(x, u) + d'(u, y))`` (undirected): one pass over the matrix, whatever the number of new edges."""
         self._grow(memory.nodes.shape[1])
         if not memory.last:
             return
         _, _, ob, os_, _ = memory.last
+        if not ob.size:
+            return
         us = memory.current[ob]
         length = np.maximum(np.linalg.norm(memory.position[ob, us] - memory.position[ob, os_], axis=1), 1e-3)
         n = memory.size
-        start = np.searchsorted(ob, ob)  # ob is grouped by episode (row-major): each edge's rank within its own
-        rank = np.arange(len(ob)) - start
-        for j in range(int(rank.max(initial=-1)) + 1):
-            at = rank == j
-            for name, cost in (("metres", length[at]), ("hops", np.ones(int(at.sum())))):
-                full = getattr(self, name)
-                b, u, v = ob[at], us[at], os_[at]
-                shorter = full[b, u, v] > cost  # the others change nothing (as one by one)
-                b, u, v, c = b[shorter], u[shorter], v[shorter], cost[shorter][:, None, None]
-                d = full[b, :n, :n]  # [E, n, n]: one graph per edge (distinct episodes)
-                e = np.arange(len(b))
-                via_uv = d[e, :, u][:, :, None] + c + d[e, v, :][:, None, :]
-                via_vu = d[e, :, v][:, :, None] + c + d[e, u, :][:, None, :]
-                full[b, :n, :n] = np.minimum(d, np.minimum(via_uv, via_vu))
+        episodes, first = np.unique(ob, return_index=True)  # ob is grouped by episode (row-major)
+        counts = np.diff(np.append(first, len(ob)))
+        row = np.repeat(np.arange(len(episodes)), counts)  # each edge's episode among ``episodes``
+        rank = np.arange(len(ob)) - first[row]  # and its rank within it
+        u, e = us[first], np.arange(len(episodes))
+        for name, cost in (("metres", length), ("hops", np.ones(len(ob)))):
+            full = getattr(self, name)
+            d = full[episodes, :n, :n]  # [E, n, n]
+            via = np.full((len(episodes), int(counts.max()), n), np.inf)
+            via[row, rank] = cost[:, None] + d[row, os_]  # c_j + d(v_j, y)
+            to_u = np.minimum(d[e, u], via.min(axis=1))  # d'(u, y) [E, n]
+            full[episodes, :n, :n] = np.minimum(d, to_u[:, :, None] + to_u[:, None, :])
 
     def read(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Metres and hops ``[B, n, n]`` between the first ``n`` slots (inf: not connected yet)."""
@@ -298,14 +301,14 @@ class GraphTransformer(LearnedAgent):
                     "features (named channels)"
                 )
             self.target_name = TargetName(self._channels, self.names)
-        self.visited_emb = nn.Embedding(2, h)
+        self.visited_emb = Embedding(2, h)
         self.travel_proj = nn.Linear(2, h)
         # agent.node_positions: DUET's gmap_pos_embeddings (a linear map of the 7 features, then a layer norm)
         self.position_proj = nn.Sequential(nn.Linear(7, h), nn.LayerNorm(h)) if cfg.node_positions else None
         self.stop_token = nn.Parameter(torch.zeros(h))
         self.global_layers = nn.ModuleList(CrossLayer(h, cfg.heads, cfg.dropout) for _ in range(cfg.graph_layers))
         self.metre_bias = nn.Parameter(torch.ones(cfg.heads))
-        self.hop_bias = nn.Embedding(HOPS + 2, cfg.heads)
+        self.hop_bias = Embedding(HOPS + 2, cfg.heads)
         nn.init.zeros_(self.hop_bias.weight)
         self.global_score = nn.Sequential(nn.Linear(h, h), nn.GELU(), nn.Linear(h, 1))
         self.local_tokens = nn.Parameter(torch.randn(2, h) * 0.02)  # STOP, elsewhere
@@ -360,7 +363,8 @@ class GraphTransformer(LearnedAgent):
         ``rows`` (computed once per batch)."""
         if self.words is None:
             layers = [self.local_layer, *(self.global_layers if self.config.global_branch else ())]
-            self.words = [layer.cross.keys_values(self.ctx) for layer in layers]
+            # contiguous once: a gather of the acting rows then copies whole rows (2.5x faster than from the views)
+            self.words = [tuple(t.contiguous() for t in layer.cross.keys_values(self.ctx)) for layer in layers]
         if len(rows) == len(self.ctx):
             return self.words
         key = rows.tobytes()  # the acting rows change only when an episode ends: gather once per set
