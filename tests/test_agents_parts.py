@@ -109,6 +109,23 @@ def test_features_keep_gradients() -> None:
     assert cand.grad is not None and cand.grad.item() == 1.0
 
 
+def test_features_of_some_rows_equal_those_rows_of_the_whole_table() -> None:
+    """``features(rows)``: the rows' values, masks and gradients as the whole table's (visited and observed slots)."""
+    rng = np.random.default_rng(0)
+    mem = GraphMemory(batch=3, hidden=2)
+    pano, cands = torch.randn(3, 2, requires_grad=True), torch.randn(3, 2, 2, requires_grad=True)
+    mem.update(np.ones(3, dtype=bool), np.array([0, 1, 2]), rng.permutation(6)[:6].reshape(3, 2) + 3, pano, cands)
+    mem.update(np.array([True, False, True]), np.array([3, 1, 6]), np.array([[0, -1], [-1, -1], [2, 7]]), pano, cands)
+    rows = np.array([0, 2])
+    whole, mask = mem.features()
+    some, some_mask = mem.features(rows)
+    assert torch.equal(some, whole[rows]) and torch.equal(some_mask, mask[rows])
+    g = torch.randn_like(some)
+    (want,) = torch.autograd.grad(whole[rows], cands, g, retain_graph=True)
+    (got,) = torch.autograd.grad(some, cands, g)
+    assert torch.allclose(got, want) and got.abs().sum() > 0
+
+
 def test_gradients_reach_a_frontier_node_that_is_visited_later() -> None:
     """The step-t features must keep their step-t routing when the memory changes afterwards
     (the chosen node is visited at t+1: its feature at t still came from the candidates)."""

@@ -291,14 +291,20 @@ class GraphMemory:
             put = self.obs_sum.index_put if graph else self.obs_sum.index_put_
             self.obs_sum = put((bi, si), cands[bi, ki], accumulate=True)
 
-    def features(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """``V [B, N, H]`` and the slot mask ``[B, N]`` (N = slots of the largest episode)."""
+    def features(self, rows: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """``V [B, N, H]`` and the slot mask ``[B, N]`` (N = slots of the largest episode); with ``rows``, those
+        batch rows' only (``[R, N, H]``, ``[R, N]``: the same values as the whole table's rows)."""
         n = self.size
+        at = slice(None) if rows is None else rows
         # copies: the numpy state changes in place later, and autograd keeps what it was given
-        visited = torch.from_numpy(self.visited[:, :n].copy()).to(self.device).unsqueeze(2)
-        count = torch.from_numpy(self.count[:, :n].copy()).to(self.device).clamp(min=1.0).unsqueeze(2)
-        feats = torch.where(visited, self.vis_feat[:, :n], self.obs_sum[:, :n] / count)
-        return feats, torch.from_numpy(self.nodes[:, :n] >= 0).to(self.device)
+        visited = torch.from_numpy(self.visited[at, :n].copy()).to(self.device).unsqueeze(2)
+        count = torch.from_numpy(self.count[at, :n].copy()).to(self.device).clamp(min=1.0).unsqueeze(2)
+        vis, obs = self.vis_feat[:, :n], self.obs_sum[:, :n]
+        if rows is not None:
+            index = torch.from_numpy(rows).to(self.device)
+            vis, obs = vis.index_select(0, index), obs.index_select(0, index)
+        feats = torch.where(visited, vis, obs / count)
+        return feats, torch.from_numpy(self.nodes[at, :n] >= 0).to(self.device)
 
     def adjacency(self) -> torch.Tensor:
         """The explored edges as a float ``[B, N, N]`` 0/1 matrix."""

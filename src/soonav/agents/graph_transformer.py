@@ -96,10 +96,11 @@ class ExploredPaths:
 
     def add(self, memory: GraphMemory) -> None:
         """Add the edges of the memory's last update: in each episode, from its current node ``u`` to each
-        candidate ``v_j`` (length ``c_j``). Every new edge ends at ``u``, and a shortest path passes ``u`` at most
-        once, so it uses new edges only next to ``u``: with ``d`` the distances before, the distance to ``u``
-        becomes ``d'(x, u) = min(d(x, u), min_j d(x, v_j) + c_j)`` and every other one ``d'(x, y) = min(d(x, y),
-        d'(x, u) + d'(u, y))`` (undirected): one pass over the matrix, whatever the number of new edges."""
+        candidate ``v_j`` (length ``c_j``). Every new edge ends at ``u`` and a shortest path visits ``u`` once at
+        most, so a shortest path from ``x`` to ``u`` holds a new edge only as its last one: with ``d`` the distances
+        before, ``d'(x, u) = min(d(x, u), min_j d(x, v_j) + c_j)``; a path through ``u`` is two such halves, so
+        ``d'(x, y) = min(d(x, y), d'(x, u) + d'(u, y))`` (undirected). One pass over the matrix a step, whatever the
+        number of new edges (the same distances as adding the edges one by one, to float rounding)."""
         self._grow(memory.nodes.shape[1])
         if not memory.last:
             return
@@ -420,8 +421,7 @@ class GraphTransformer(LearnedAgent):
         )  # fmt: skip
         self.paths.add(mem)
         n = mem.size
-        feats, valid = mem.features()
-        feats, valid = feats[at], valid[at]
+        feats, valid = mem.features(rows)  # the acting rows' only
         metres, hops = (m[rows] for m in self.paths.read(n))
         cur = mem.current[rows]
         current = torch.from_numpy(cur).to(dev)
