@@ -1,13 +1,14 @@
 """The graph transformer's explored-graph distances (metres and hops between the explored nodes, kept as edges
 are added each step): soonav's one pass a step against the exact update per new edge.
 
-Reference: the incremental all-pairs update peers keep for a growing navigation graph (DUET's ``FloydGraph`` in
-``map_nav_src/models/graph_utils.py`` relaxes the whole matrix as edges come in), written as its best honest form
-here: NumPy, the j-th new edge of every episode of the batch at once, each edge relaxing the matrix through
-itself (``d(x, y) = min(d(x, y), d(x, u) + c + d(v, y), d(x, v) + c + d(u, y))``): soonav's own update until stop
-51. Ours (:meth:`soonav.agents.graph_transformer.ExploredPaths.add`): every new edge of a step ends at the current
-node, so one pass a step. Both are timed on the same random explorations (a batch of episodes walking a random
-house graph, 2-6 new edges a step) and must agree on every distance.
+Reference: soonav's own update until stop 51, the exact incremental all-pairs update per new edge (each edge
+relaxing the matrix through itself, ``d(x, y) = min(d(x, y), d(x, u) + c + d(v, y), d(x, v) + c + d(u, y))``), in
+NumPy, the j-th new edge of every episode of the batch at once. Peers: DUET's ``FloydGraph``
+(``map_nav_src/models/graph_utils.py``) makes one pass a step through the current node too, in Python dicts, and
+without first shortening the distances to that node through its new edges. Ours
+(:meth:`soonav.agents.graph_transformer.ExploredPaths.add`): every new edge of a step ends at the current node, so
+one pass a step, exact. Both are timed on the same random explorations (a batch of episodes walking a random house
+graph, 2-6 new edges a step) and must agree on every distance.
 
 Usage: python benchmarks/explored_paths.py [--batch 64] [--steps 30] [--nodes 200] [--seeds 3] [--repeats 3]
 """
