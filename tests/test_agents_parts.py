@@ -114,7 +114,7 @@ def test_features_of_some_rows_equal_those_rows_of_the_whole_table() -> None:
     rng = np.random.default_rng(0)
     mem = GraphMemory(batch=3, hidden=2)
     pano, cands = torch.randn(3, 2, requires_grad=True), torch.randn(3, 2, 2, requires_grad=True)
-    mem.update(np.ones(3, dtype=bool), np.array([0, 1, 2]), rng.permutation(6)[:6].reshape(3, 2) + 3, pano, cands)
+    mem.update(np.ones(3, dtype=bool), np.array([0, 1, 2]), rng.permutation(6).reshape(3, 2) + 3, pano, cands)
     mem.update(np.array([True, False, True]), np.array([3, 1, 6]), np.array([[0, -1], [-1, -1], [2, 7]]), pano, cands)
     rows = np.array([0, 2])
     whole, mask = mem.features()
