@@ -661,3 +661,41 @@ def test_target_visibility_counts_where_the_target_category_is_in_view(bench_dir
     assert row["items"] == len(on) and abs(row["share_seen"] - np.mean(on)) < 1e-9
     assert out["category_not_a_channel"] == len(items) - len(on)
     assert all(0.0 <= r["share_seen"] <= 1.0 and r["mean_area"] >= 0.0 for r in out["kinds"].values())
+
+
+def test_the_log_counts_training_episodes_across_a_resume_and_the_curve_plots_them(
+    bench_dir: Path, tmp_path: Path
+) -> None:
+    """Every iteration and evaluation record carries the training episodes so far (``episodes``), a resumed run
+    counts on from its checkpoint, one resumed from a checkpoint without the count logs none, and
+    ``benchmarks/curve.py --x episodes`` reads the count (else iterations x batch x ``--ranks``)."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import curve  # noqa: PLC0415
+
+    common = ["train.eval_every=2", "train.checkpoint_every=2"]
+    run = tmp_path / "run"
+    Trainer(_config(bench_dir, run, "rcm", "train.iterations=2", *common)).fit()
+    Trainer(_config(bench_dir, run, "rcm", "train.iterations=4", *common), resume=True).fit()
+    records = [json.loads(x) for x in (run / "train.log").read_text().splitlines()]
+    steps = [r for r in records if "loss" in r]
+    assert [r["episodes"] for r in steps] == [4, 8, 12, 16]  # batch 4, one process
+    assert [r["episodes"] for r in records if "val_unseen_house/SR" in r and not r.get("final")] == [8, 16]
+    points = curve.evaluations(run, "val_unseen_house")
+    assert [(p["iteration"], p["episodes"]) for p in points] == [(2, 8), (4, 16)]
+
+    last = run / "checkpoints" / "last.pt"
+    state = torch.load(last, weights_only=True)
+    del state["extra"]["episodes"]  # as a checkpoint written before the trainer counted them
+    torch.save(state, last)
+    Trainer(_config(bench_dir, run, "rcm", "train.iterations=6", *common), resume=True).fit()
+    later = [json.loads(x) for x in (run / "train.log").read_text().splitlines()]
+    assert [r.get("episodes") for r in later if "loss" in r] == [4, 8, 12, 16, None, None]
+    for line in later:  # the whole log as one written before the count: the curve's fallback
+        line.pop("episodes", None)
+    (run / "train.log").write_text("".join(json.dumps(r) + "\n" for r in later))
+    assert [p["episodes"] for p in curve.evaluations(run, "val_unseen_house", ranks=2)] == [16, 32, 48]
+    assert curve.parse_ranks(["a=2"]) == {"a": 2}
+    with pytest.raises(SystemExit, match="RUN_NAME=N"):
+        curve.parse_ranks(["a=0"])

@@ -225,6 +225,9 @@ class Trainer:
         self.history: list[dict] = []
         #: Training time of the kept work before this process (a resumed run's; None: a checkpoint without it).
         self.seconds_before: float | None = 0.0
+        #: Training episodes so far, every rank's (the x of curves across batch sizes and ranks; None: the run was
+        #: resumed from a checkpoint written before they were counted, so its count is unknown).
+        self.episodes: int | None = 0
         self.clock = time.perf_counter()  # when this process's part began (fit resets it)
         if resume:
             self._resume(self.run_dir / "checkpoints" / "last.pt")
@@ -258,6 +261,8 @@ class Trainer:
         self.history = json.loads(extra["history"])
         before = extra.get("seconds")
         self.seconds_before = None if before is None else float(before)
+        episodes = extra.get("episodes")
+        self.episodes = None if episodes is None else int(episodes)
         self._trim_log()
 
     def _trim_log(self) -> None:
@@ -285,6 +290,7 @@ class Trainer:
             "best_step": int(self.best_step),
             "history": json.dumps(self.history),
             "seconds": self.seconds,
+            "episodes": self.episodes,
         }
         if self.average is not None:
             extra["training_weights"] = {k: v.detach().clone() for k, v in self.agent.state_dict().items()}
@@ -321,7 +327,7 @@ class Trainer:
             fh.write(json.dumps(record) + "\n")
         if self.writer is not None:
             for key, value in record.items():
-                if isinstance(value, int | float) and key != "iteration" and math.isfinite(value):
+                if isinstance(value, int | float) and key not in ("iteration", "episodes") and math.isfinite(value):
                     self.writer.add_scalar(key, value, record.get("iteration", self.step))
 
     # --- training -------------------------------------------------------------------------
@@ -329,6 +335,8 @@ class Trainer:
         """One optimisation step on the next batch (this rank's shard)."""
         t = self.config.train
         global_batch = self.sampler.next(t.batch_size * self.dist.world)
+        if self.episodes is not None:
+            self.episodes += len(global_batch)
         episodes = [self.train_episodes[i] for i in distributed.shard(global_batch, self.dist)]
         if self.optimizer is None:  # nothing to train: the loss for the logs
             logs = self.model(self.env, episodes)[1]
@@ -393,7 +401,11 @@ class Trainer:
 
     def _log_eval(self, results: dict, final: bool = False) -> None:
         flat = {f"{s}/{k}": v for s, m in results.items() for k, v in m.items() if isinstance(v, int | float)}
-        self.log({"iteration": self.step, **({"final": True} if final else {}), **flat})
+        self.log({"iteration": self.step, **self._episodes_record(), **({"final": True} if final else {}), **flat})
+
+    def _episodes_record(self) -> dict[str, int]:
+        """``{"episodes": N}`` for a log record, the training episodes so far (nothing where the count is unknown)."""
+        return {} if self.episodes is None else {"episodes": self.episodes}
 
     def final_evaluation(self) -> dict:
         """Select on the selection split (the last model too), then score the selected model, ``best``, once on
@@ -447,7 +459,7 @@ class Trainer:
                     loss=f"{logs['loss']:.3f}", eps=f"{logs['episodes_per_s']:.1f}",
                     train_eps=f"{logs['train_episodes_per_s']:.1f}",
                 )  # fmt: skip
-                self.log({"iteration": self.step, **logs})
+                self.log({"iteration": self.step, **self._episodes_record(), **logs})
                 if t.eval_every > 0 and self.step % t.eval_every == 0 and self.step < t.iterations:
                     self._evaluate_and_keep_best()
                 due = t.checkpoint_every > 0 and self.step % t.checkpoint_every == 0

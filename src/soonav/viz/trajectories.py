@@ -92,15 +92,19 @@ def plot_episode(
 
 
 def plot_curves(
-    curves: dict[str, list[tuple[int, float]]], out: str | os.PathLike, ylabel: str = "", title: str = ""
+    curves: dict[str, list[tuple[int, float]]],
+    out: str | os.PathLike,
+    ylabel: str = "",
+    title: str = "",
+    xlabel: str = "iteration",
 ) -> Path:
-    """Save learning curves: one line per name, each a list of (iteration, value)."""
+    """Save learning curves: one line per name, each a list of (x, value), x the iteration by default."""
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, points in curves.items():
         if points:
             x, y = zip(*points, strict=True)
             ax.plot(x, y, marker="o", ms=3, label=name)
-    ax.set_xlabel("iteration")
+    ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
