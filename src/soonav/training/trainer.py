@@ -227,7 +227,7 @@ class Trainer:
         self.seconds_before: float | None = 0.0
         #: Training episodes so far, every rank's (the x of curves across batch sizes and ranks; None: the run was
         #: resumed from a checkpoint written before they were counted, so its count is unknown).
-        self.episodes: int | None = 0
+        self.episodes_trained: int | None = 0
         self.clock = time.perf_counter()  # when this process's part began (fit resets it)
         if resume:
             self._resume(self.run_dir / "checkpoints" / "last.pt")
@@ -262,7 +262,7 @@ class Trainer:
         before = extra.get("seconds")
         self.seconds_before = None if before is None else float(before)
         episodes = extra.get("episodes")
-        self.episodes = None if episodes is None else int(episodes)
+        self.episodes_trained = None if episodes is None else int(episodes)
         self._trim_log()
 
     def _trim_log(self) -> None:
@@ -290,7 +290,7 @@ class Trainer:
             "best_step": int(self.best_step),
             "history": json.dumps(self.history),
             "seconds": self.seconds,
-            "episodes": self.episodes,
+            "episodes": self.episodes_trained,
         }
         if self.average is not None:
             extra["training_weights"] = {k: v.detach().clone() for k, v in self.agent.state_dict().items()}
@@ -335,8 +335,8 @@ class Trainer:
         """One optimisation step on the next batch (this rank's shard)."""
         t = self.config.train
         global_batch = self.sampler.next(t.batch_size * self.dist.world)
-        if self.episodes is not None:
-            self.episodes += len(global_batch)
+        if self.episodes_trained is not None:
+            self.episodes_trained += len(global_batch)
         episodes = [self.train_episodes[i] for i in distributed.shard(global_batch, self.dist)]
         if self.optimizer is None:  # nothing to train: the loss for the logs
             logs = self.model(self.env, episodes)[1]
@@ -405,7 +405,7 @@ class Trainer:
 
     def _episodes_record(self) -> dict[str, int]:
         """``{"episodes": N}`` for a log record, the training episodes so far (nothing where the count is unknown)."""
-        return {} if self.episodes is None else {"episodes": self.episodes}
+        return {} if self.episodes_trained is None else {"episodes": self.episodes_trained}
 
     def final_evaluation(self) -> dict:
         """Select on the selection split (the last model too), then score the selected model, ``best``, once on
