@@ -34,10 +34,13 @@ def evaluations(run_dir: Path, split: str, seen: str = "val_seen_house", ranks: 
         if f"{split}/SR" in record and not record.get("final"):
             point = {k: record[f"{split}/{k}"] for k in ("SR", "SPL", "TL")} | {"iteration": record["iteration"]}
             point["seen_SR"] = record.get(f"{seen}/SR", float("nan"))
-            if "episodes" not in record and per_iteration is None:
-                config = json.loads((run_dir / "config.json").read_text(encoding="utf-8"))
-                per_iteration = int(config["train"]["batch_size"]) * ranks
-            point["episodes"] = record.get("episodes", record["iteration"] * (per_iteration or 0))
+            if "episodes" in record:
+                point["episodes"] = record["episodes"]
+            else:  # a log from before the trainer counted them
+                if per_iteration is None:
+                    config = json.loads((run_dir / "config.json").read_text(encoding="utf-8"))
+                    per_iteration = int(config["train"]["batch_size"]) * ranks
+                point["episodes"] = record["iteration"] * per_iteration
             out.append(point)
     return out
 
