@@ -13,9 +13,12 @@ the rows keep the command line's order and the first is the reference.
 Each row also splits SR into search and recognition (``StopRecord``): ``reached``, the episodes whose agent made a
 decision on a success viewpoint; ``picked``, of those, the episodes whose highest STOP probability among the
 visited nodes was on one (what DUET's end of an episode stops on); ``AUC``, within an episode, the chance that a
-visited success node's STOP probability beats a visited other node's. Intervals resample objects. And where the
-metres go (``limit``): the share of episodes that ran to ``env.max_steps`` decisions without their own STOP, and the
-TL of those and of the others.
+visited success node's STOP probability beats a visited other node's; ``cue``, a reference for ``picked`` on the same
+visited nodes: whether the one whose views show the target's category largest (its channel in the view features, as
+the detector reports it; a diagnostic that reads the target's name) is a success, defined where that category is a
+channel, and ``picked_minus_cue`` on the episodes with both, paired. Intervals resample objects. And where the metres
+go (``limit``): the share of episodes that ran to ``env.max_steps`` decisions without their own STOP, and the TL of
+those and of the others.
 
     .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt[@key=value,...]... [--split val_unseen_house]
         [--episodes 3550] [--against ITERATION] [--out checkpoints.json]
@@ -66,6 +69,21 @@ class StopRecord:
         self.env = env
         self.nodes: dict[str, dict[int, tuple[float, bool]]] = {}
         self.decisions: dict[str, list[Decision]] = {}
+        #: per episode, per node decided on, the largest share of a view its target's category channel holds
+        #: (episodes whose category is no channel, or features without channels: none)
+        self.cues: dict[str, dict[int, float]] = {}
+        vocab = getattr(env.features, "vocab", None) if env is not None else None
+        self.categories = getattr(vocab, "categories", None)  # object-semantic features: their category block
+
+    def cue(self, episode: Episode, node: int) -> float | None:
+        """The largest view share of ``episode``'s target category at ``node`` (None: the category is no channel)."""
+        name = next((t.obj_name for t in episode.targets if t.obj_name), "")
+        channel = self.categories.index(name) if self.categories is not None and name else 0
+        if channel == 0:  # the unknown slot
+            return None
+        return float(
+            self.env.features(episode.scan, self.env.graphs.get(episode.scan).viewpoints[node])[:, channel].max()
+        )
 
     @contextmanager
     def watching(self, agent: Agent) -> Iterator[None]:
@@ -82,6 +100,9 @@ class StopRecord:
                     decision = Decision(int(obs.node[b]), float(p_stop[b]), bool(hit[b]))
                     self.nodes.setdefault(key, {})[decision.node] = (decision.p_stop, decision.success)
                     self.decisions.setdefault(key, []).append(decision)
+                    cue = self.cue(obs.episodes[b], decision.node)
+                    if cue is not None:
+                        self.cues.setdefault(key, {})[decision.node] = cue
             return out
 
         agent.step = step  # an instance attribute shadows the method
@@ -91,12 +112,17 @@ class StopRecord:
             del agent.step
 
     def episode(self, episode_id: str) -> dict[str, float]:
-        """``reached`` (1/0), and where defined ``picked`` (1/0) and ``AUC`` (ties count a half), of one episode."""
-        nodes = list(self.nodes.get(episode_id, {}).values())
+        """``reached`` (1/0), and where defined ``picked`` and ``cue`` (1/0) and ``AUC`` (ties count a half), of one
+        episode."""
+        by_node = self.nodes.get(episode_id, {})
+        nodes = list(by_node.values())
         hits = [p for p, hit in nodes if hit]
         out = {"reached": float(bool(hits))}
         if hits:
             out["picked"] = float(max(nodes, key=lambda n: n[0])[1])  # the first visited among equals
+            cues = self.cues.get(episode_id)
+            if cues:
+                out["cue"] = float(by_node[max(cues, key=lambda node: cues[node])][1])  # the first visited among equals
             others = [p for p, hit in nodes if not hit]
             if others:
                 a, b = np.array(hits)[:, None], np.array(others)[None, :]
@@ -104,7 +130,7 @@ class StopRecord:
         return out
 
 
-RECOGNITION = ("reached", "picked", "AUC")
+RECOGNITION = ("reached", "picked", "AUC", "cue")
 
 
 def entry(text: str | Path, run_dir: Path) -> tuple[Path, Path, tuple[str, ...]]:
@@ -183,12 +209,16 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
             flat = [v for vs in by_object.values() for v in vs]
             mean = sum(flat) / len(flat) if flat else float("nan")
             row[metric] = {"mean": mean, "ci95": list(bootstrap_ci(by_object)), "episodes": len(flat)}
+        row["picked_minus_cue"] = picked_against_cue(by_episode, chosen, items)
         row["values"] = values
         print(
             f"{text}: iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
             f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  SFPL {row['SFPL']['mean']:5.1f}  TL {row['TL']:6.1f} m  "
             f"({time.perf_counter() - start:.0f} s)\n    "
             + "  ".join(f"{m} {row[m]['mean']:5.1f} {fmt(row[m]['ci95'])} ({row[m]['episodes']})" for m in RECOGNITION)
+            + "  picked minus cue {difference:+.1f} [{ci95[0]:+.1f}, {ci95[1]:+.1f}] ({episodes})".format(
+                **row["picked_minus_cue"]
+            )
             + "\n    "
             + "at the decision limit {share:.0f}% (TL {tl_limit:.1f} m), by their own STOP TL {tl_own:.1f} m".format(
                 **row["limit"]
@@ -197,6 +227,21 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         )
         out.append(row)
     return out
+
+
+def picked_against_cue(by_episode: dict[str, dict[str, float]], chosen: list[Episode], items: dict) -> dict:
+    """``picked`` minus ``cue`` (percentage points) on the episodes where both are defined (reached, the target's
+    category a channel), with the paired bootstrap interval over objects."""
+    picked: dict[tuple, list[float]] = {}
+    cue: dict[tuple, list[float]] = {}
+    for ep in chosen:
+        row = by_episode[ep.episode_id]
+        if "cue" in row:
+            key = object_key(items[ep.item_id])
+            picked.setdefault(key, []).append(100.0 * row["picked"])
+            cue.setdefault(key, []).append(100.0 * row["cue"])
+    out = paired_difference_ci(picked, cue)
+    return {**out, "episodes": sum(len(v) for v in cue.values())}
 
 
 def decision_limit(record: StopRecord, chosen: list[Episode], lengths: list[float], max_steps: int) -> dict[str, float]:

@@ -9,6 +9,7 @@ import shutil
 import signal
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -519,6 +520,27 @@ def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path
         assert 0.0 <= rows[0][metric]["mean"] <= 100.0 or rows[0][metric]["episodes"] == 0
     assert rows[0]["reached"]["episodes"] == table["count"]
     assert rows[0]["picked"]["episodes"] == round(rows[0]["reached"]["mean"] * table["count"] / 100)
+    assert 0 < rows[0]["cue"]["episodes"] <= rows[0]["picked"]["episodes"]  # the reached ones with a category channel
+    assert rows[0]["picked_minus_cue"]["episodes"] == rows[0]["cue"]["episodes"]
+    # the cue reads the target category's channel of the node's views
+    from soonav.env import SoonEnv
+
+    run = Run.open(out)
+    bench = run.benchmark()
+    env = SoonEnv(bench.graphs, run.features(bench), run.config.env)
+    record = checkpoints.StopRecord(env)
+    categories = env.features.vocab.categories
+
+    def shown(ep):  # the target category's largest view share at its first target viewpoint
+        return env.features(ep.scan, ep.targets[0].viewpoint)[:, categories.index(ep.targets[0].obj_name)].max()
+
+    episode = next(
+        ep
+        for ep in bench.episodes("val_unseen_house")
+        if categories.index(ep.targets[0].obj_name) > 0 and shown(ep) > 0
+    )
+    target = bench.graphs.get(episode.scan).index[episode.targets[0].viewpoint]
+    assert record.cue(episode, target) == shown(episode)
     # where the metres go: the episodes at the decision limit and the others make up the TL
     limit = rows[0]["limit"]
     share = limit["share"] / 100
@@ -630,6 +652,23 @@ def test_stop_record_splits_success_into_reaching_and_picking() -> None:
     assert record.episode("tie") == {"reached": 1.0, "picked": 1.0, "AUC": 0.5}
     assert record.episode("only") == {"reached": 1.0, "picked": 1.0}
     assert record.episode("never ran") == {"reached": 0.0}
+    # the cue: the visited node showing the target's category largest (the first visited among equals), where reached
+    record.cues = {"missed": {0: 0.3}, "wrong": {0: 0.1, 3: 0.4, 4: 0.2, 5: 0.4}, "tie": {2: 0.1, 7: 0.2}}
+    assert record.episode("missed") == {"reached": 0.0}
+    assert record.episode("wrong")["cue"] == 1.0 and record.episode("tie")["cue"] == 0.0
+    assert "cue" not in record.episode("only")  # no cue recorded (its category is no channel)
+    # picked minus cue over the episodes with both, per object: "wrong" picked 0 / cue 1, "tie" picked 1 / cue 0
+    episodes = [SimpleNamespace(episode_id=e, item_id=e) for e in ("missed", "wrong", "tie", "only")]
+    items = {
+        e: SimpleNamespace(scan="s", extra={}, targets=(SimpleNamespace(obj_id=e),))
+        for e in ("missed", "wrong", "tie", "only")
+    }
+    by_episode = {ep.episode_id: record.episode(ep.episode_id) for ep in episodes}
+    against = checkpoints.picked_against_cue(by_episode, episodes, items)
+    assert against["episodes"] == 2 and against["objects"] == 2 and against["difference"] == 0.0
+    record.cues["tie"] = {2: 0.3, 7: 0.2}  # now the cue picks the success node in both: picked 50, cue 100
+    by_episode = {ep.episode_id: record.episode(ep.episode_id) for ep in episodes}
+    assert checkpoints.picked_against_cue(by_episode, episodes, items)["difference"] == -50.0
 
 
 def test_target_visibility_counts_where_the_target_category_is_in_view(bench_dir: Path) -> None:
