@@ -7,8 +7,10 @@ evaluation spreads them); intervals are the reports' bootstrap over objects, and
 compared with the first (or ``--against`` an iteration) by a paired bootstrap (``separated``: its 95% interval excludes zero).
 
 A checkpoint may come from another run on the same benchmark (its own run folder, two levels up, gives the agent)
-and may carry evaluation-time overrides after ``@`` (``iter_1500.pt@agent.return_to_best_stop=false``); with either,
-the rows keep the command line's order and the first is the reference.
+and may carry evaluation-time overrides after ``@`` (``iter_1500.pt@agent.return_to_best_stop=false``); an agent
+with no weights takes ``agent:NAME`` instead (``agent:explorer``, the hand-written floor, on RUN_DIR's benchmark,
+features and config, overrides after ``@`` as for a checkpoint). With any of these the rows keep the command line's
+order and the first is the reference.
 
 Each row also splits SR into search and recognition (``StopRecord``): ``reached``, the episodes whose agent made a
 decision on a success viewpoint; ``picked``, of those, the episodes whose highest STOP probability among the
@@ -20,7 +22,7 @@ channel, and ``picked_minus_cue`` on the episodes with both, paired. Intervals r
 go (``limit``): the share of episodes that ran to ``env.max_steps`` decisions without their own STOP, and the TL of
 those and of the others.
 
-    .venv/bin/python benchmarks/checkpoints.py RUN_DIR CHECKPOINT.pt[@key=value,...]... [--split val_unseen_house]
+    .venv/bin/python benchmarks/checkpoints.py RUN_DIR {CHECKPOINT.pt|agent:NAME}[@key=value,...]... [--split val_unseen_house]
         [--episodes 3550] [--against ITERATION] [--out checkpoints.json]
 """
 
@@ -35,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from soonav.agents import AGENTS, channel_words, learns, make_agent
 from soonav.agents.base import Agent
 from soonav.agents.best_stop import stop_probability
 from soonav.config import apply_overrides
@@ -133,18 +136,33 @@ class StopRecord:
 RECOGNITION = ("reached", "picked", "AUC", "cue")
 
 
+#: The prefix of a command-line entry naming an agent without weights instead of a checkpoint.
+UNTRAINED = "agent:"
+
+
 def entry(text: str | Path, run_dir: Path) -> tuple[Path, Path, tuple[str, ...]]:
     """A command-line checkpoint ``PATH[@key=value,...]``: its path, its run folder (the checkpoint's own when it
-    has a config, else ``run_dir``) and its overrides."""
+    has a config, else ``run_dir``) and its overrides. An ``agent:NAME`` entry runs on ``run_dir``."""
     path, _, sets = str(text).partition("@")
     own = Path(path).resolve().parent.parent
-    return Path(path), own if (own / "config.json").exists() else run_dir, tuple(s for s in sets.split(",") if s)
+    keep = not path.startswith(UNTRAINED) and (own / "config.json").exists()
+    return Path(path), own if keep else run_dir, tuple(s for s in sets.split(",") if s)
+
+
+def untrained_agent(name: str, loaded: Loaded) -> Agent:
+    """An agent without weights (``agent:NAME``) on ``loaded``'s features, with its run's config."""
+    if name not in AGENTS or learns(name):
+        untrained = ", ".join(n for n in AGENTS if not learns(n))
+        raise SystemExit(f"{UNTRAINED}{name}: not an agent without weights (one of: {untrained}); give a checkpoint")
+    cfg, features = loaded.run.config, loaded.env.features
+    return make_agent(name, cfg.agent, loaded.run.vocab, features.dim, cfg.env.angle_dim, channel_words(features))
 
 
 class Loaded(NamedTuple):
-    """What scoring a checkpoint needs: its run's benchmark, agent (weights still to load), environment, the chosen
-    episodes of the split and the split's items by instruction id."""
+    """What scoring a checkpoint needs: its run (the overrides applied to its config), benchmark, agent (weights
+    still to load), environment, the chosen episodes of the split and the split's items by instruction id."""
 
+    run: Run
     bench: Benchmark
     agent: Agent
     env: SoonEnv
@@ -163,7 +181,7 @@ def load(run: Run, run_dir: Path, sets: tuple[str, ...], split: str, episodes: i
     agent = other.agent("last", features)
     env = SoonEnv(bench.graphs, features, other.config.env)
     chosen = spread(bench.episodes(split), episodes)
-    return Loaded(bench, agent, env, chosen, {it.instr_id: it for it in bench.items(split)})
+    return Loaded(other, bench, agent, env, chosen, {it.instr_id: it for it in bench.items(split)})
 
 
 def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
@@ -177,13 +195,17 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         key = (run_dir.resolve(), sets)
         if key not in loaded:
             loaded[key] = load(run, run_dir, sets, split, episodes)
-        bench, agent, env, chosen, items = loaded[key]
+        _, bench, agent, env, chosen, items = loaded[key]
         these = [ep.episode_id for ep in chosen]
         if ids is not None and these != ids:
             raise SystemExit(f"{text}: its run's benchmark gives other {split} episodes than the first checkpoint's")
         ids = these
-        state = load_checkpoint(path)
-        agent.load_state_dict(state["model"])
+        if str(path).startswith(UNTRAINED):
+            agent, step = untrained_agent(str(path)[len(UNTRAINED) :], loaded[key]), 0
+        else:
+            state = load_checkpoint(path)
+            agent.load_state_dict(state["model"])
+            step = int(state["step"])
         start = time.perf_counter()
         record = StopRecord(env)
         with record.watching(agent):
@@ -201,7 +223,7 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
             lengths.append(float(s.trajectory_length))
             for metric, field in METRICS.items():
                 values[metric].setdefault(object_key(item), []).append(100.0 * float(getattr(s, field)))
-        row = {"checkpoint": str(text), "iteration": int(state["step"]), "episodes": len(trajectories)}
+        row = {"checkpoint": str(text), "iteration": step, "episodes": len(trajectories)}
         row.update(summarise(values))
         row["TL"] = sum(lengths) / len(lengths)
         row["limit"] = decision_limit(record, chosen, lengths, env.config.max_steps)
@@ -275,7 +297,7 @@ def fmt(ci: list[float]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run", type=Path)
-    parser.add_argument("checkpoints", nargs="+", help="checkpoint paths, each optionally @key=value,...")
+    parser.add_argument("checkpoints", nargs="+", help="checkpoint paths or agent:NAME, each optionally @key=value,...")
     parser.add_argument("--split", default="val_unseen_house")
     parser.add_argument("--episodes", type=int, default=0, help="episodes spread over the split (0: every one)")
     parser.add_argument(
@@ -284,7 +306,10 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="write the rows and differences as JSON")
     args = parser.parse_args()
     rows = score(Run.open(args.run), args.checkpoints, args.split, args.episodes)
-    if not any("@" in str(c) or entry(c, args.run)[1].resolve() != args.run.resolve() for c in args.checkpoints):
+    if not any(
+        "@" in str(c) or str(c).startswith(UNTRAINED) or entry(c, args.run)[1].resolve() != args.run.resolve()
+        for c in args.checkpoints
+    ):
         rows.sort(key=lambda r: r["iteration"])  # one run's checkpoints: in training order
     first = rows[0] if args.against is None else next((r for r in rows if r["iteration"] == args.against), None)
     if first is None:

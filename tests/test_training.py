@@ -549,6 +549,17 @@ def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path
     assert abs(sum(w * tl for w, tl in parts if w > 0) - rows[0]["TL"]) < 1e-6
     (one,) = checkpoints.score(Run.open(out), [f"{best}@env.max_steps=1"], "val_unseen_house", 0)
     assert one["limit"]["share"] == 100.0 and one["limit"]["tl_limit"] == one["TL"]  # one decision: all at it
+    # an agent without weights on the run's benchmark scores as its own run's final evaluation did
+    floor = Trainer(_config(bench_dir, tmp_path / "explorer", "explorer", "train.iterations=0")).fit()
+    explorer, capped = checkpoints.score(
+        Run.open(out), ["agent:explorer", "agent:explorer@agent.explore_budget=1"], "val_unseen_house", 0
+    )
+    table = floor["splits"]["val_unseen_house"]
+    assert explorer["iteration"] == 0 and explorer["episodes"] == table["count"]
+    assert abs(explorer["SR"]["mean"] - 100 * table["SR"]) < 1e-9 and abs(explorer["TL"] - table["TL"]) < 1e-9
+    assert capped["TL"] != explorer["TL"]  # the override reaches the agent
+    with pytest.raises(SystemExit, match="not an agent without weights"):
+        checkpoints.score(Run.open(out), ["agent:gbe"], "val_unseen_house", 0)
 
 
 def test_simulated_stopping_rules_equal_the_agents_own_rollouts(bench_dir: Path, tmp_path: Path) -> None:
