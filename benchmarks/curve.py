@@ -61,17 +61,17 @@ def table(curves: dict[str, list[dict]], split: str, seen: str, x: str = "iterat
     names = list(curves)
     head = f"| {x} | " + " | ".join(f"{n}: SR / SPL / TL m ({split}); SR ({seen})" for n in names) + " |"
     lines = [head, "|---" * (len(names) + 1) + "|"]
-    iterations = sorted({p[x] for points in curves.values() for p in points})
-    for it in iterations:
+    xs = sorted({p[x] for points in curves.values() for p in points})
+    for value in xs:
         cells = []
         for n in names:
-            p = next((q for q in curves[n] if q[x] == it), None)
+            p = next((q for q in curves[n] if q[x] == value), None)
             cells.append(
                 "-"
                 if p is None
                 else f"{100 * p['SR']:.1f} / {100 * p['SPL']:.1f} / {p['TL']:.0f}; {100 * p['seen_SR']:.1f}"
             )
-        lines.append(f"| {it} | " + " | ".join(cells) + " |")
+        lines.append(f"| {value} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
