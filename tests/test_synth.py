@@ -383,3 +383,15 @@ def test_plural_names_and_room_nouns_render_cleanly(target):
 def test_plural_detection():
     assert all(is_plural(w) for w in ("clothes", "towels", "books", "kitchen#towels", "stairs"))
     assert not any(is_plural(w) for w in ("glass", "bus", "canvas", "bed", "coffee#table", "tv", "iris"))
+
+
+def test_a_door_fits_a_wall_of_the_least_length_whatever_its_rounding():
+    """Two rooms sharing the wall x = 2 over y in [1.7, 3.0], exactly DOOR_WIDTH + 0.4 m, whose margins cross by an
+    ulp in floating point: the door goes in the wall's middle (generating 384 houses with seed 1 stopped here)."""
+    from soonav.synth.layout import DOOR_WIDTH, Room, _doors
+
+    rooms = [Room(0, 0, 0.0, 1.7, 2.0, 3.0, "hallway"), Room(1, 0, 2.0, 1.7, 4.0, 3.0, "bedroom")]
+    (door,) = _doors(rooms, np.random.default_rng(0))
+    assert (door.axis, door.at) == ("x", 2.0)
+    assert door.lo >= 1.7 + 0.2 - 1e-9 and door.hi <= 3.0 - 0.2 + 1e-9
+    assert door.hi - door.lo == pytest.approx(DOOR_WIDTH)

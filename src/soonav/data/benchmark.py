@@ -190,6 +190,18 @@ class Benchmark:
         """Scans a split uses (sorted)."""
         return sorted({it.scan for it in self.items(split)}) if split in self.split_files else []
 
+    def vocabulary_scans(self) -> list[str]:
+        """The houses the default object vocabulary is built from: the manifest's ``vocabulary_scans`` where it
+        names them (a mixed benchmark keeps its primary's, :mod:`soonav.data.mix`), else the train split's."""
+        named = self.manifest.get("vocabulary_scans")
+        if named is None:
+            return self.scans("train")
+        if not isinstance(named, list) or not all(isinstance(s, str) for s in named):
+            raise DataError(
+                "expected a list of scan names", file=str(self.root / "benchmark.json"), field="vocabulary_scans"
+            )
+        return list(named)
+
     @property
     def eval_splits(self) -> list[str]:
         """Every split but train that has ground truth (targets)."""
@@ -210,7 +222,7 @@ class Benchmark:
         if key not in self._features:
             if config.kind == "objects":
                 store = ObjectStore(config.path) if config.path else self.object_store
-                vocab = vocab or build_vocabularies(store, self.scans("train") or None)
+                vocab = vocab or build_vocabularies(store, self.vocabulary_scans() or None)
                 real = self._real_data()
                 self._features[key] = object_features(
                     store,

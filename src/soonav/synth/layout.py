@@ -204,7 +204,9 @@ def _doors(rooms: list[Room], rng: np.random.Generator) -> list[Door]:
     doors = []
     for i, j in sorted(chosen):
         axis, at, lo, hi = walls[(i, j)]
-        mid = float(rng.uniform(lo + 0.2 + DOOR_WIDTH / 2, hi - 0.2 - DOOR_WIDTH / 2))
+        low, high = lo + 0.2 + DOOR_WIDTH / 2, hi - 0.2 - DOOR_WIDTH / 2
+        # a wall of just DOOR_WIDTH + 0.4 can round to low > high by an ulp: the door goes in its middle
+        mid = float(rng.uniform(low, high)) if high >= low else (lo + hi) / 2
         doors.append(Door(rooms[i].index, rooms[j].index, axis, at, mid - DOOR_WIDTH / 2, mid + DOOR_WIDTH / 2))
     return doors
 
