@@ -37,6 +37,7 @@ def test_the_mix_keeps_the_primarys_splits_and_adds_the_extras_train_houses(part
     for split, file in primary.split_files.items():
         if split != "train":
             assert mix.split_files[split].read_bytes() == file.read_bytes(), split
+            assert not mix.split_files[split].samefile(file)  # a copy: editing the mix's file leaves the primary's
     train = mix.items("train")
     assert len(train) == len(primary.items("train")) + len(extra.items("train"))
     assert [it.instr_id for it in train[: len(primary.items("train"))]] == [

@@ -32,12 +32,9 @@ BUILDER, VERSION = "mix", "1"
 
 
 def _copy(source: Path, target: Path) -> None:
-    """A hard link where the file system allows one (the data is read-only here), else a copy."""
+    """A copy (not a link: editing the mix's files in place must not change the benchmarks it was made from)."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        os.link(source, target)
-    except OSError:
-        shutil.copy2(source, target)
+    shutil.copy2(source, target)
 
 
 def _check_disjoint(parts: Sequence[tuple[Benchmark, list[str]]]) -> None:
