@@ -63,13 +63,24 @@ def _real_root(parts: Sequence[Benchmark]) -> Path | None:
 def _write_house(bench: Benchmark, scan: str, out: Path) -> None:
     """One house's graph, object files, object layer and (when it has one) rooms file into ``out``."""
     _copy(connectivity_file(bench.connectivity, scan), connectivity_file(out / "connectivity", scan))
-    for entry in os.scandir(bench.objects):
-        if entry.name.endswith(".json") and entry.name[:-5].rpartition("_")[0] == scan:
-            _copy(Path(entry.path), out / "BBox" / entry.name)
+    for file in bench.object_store.files(scan):  # the folder listed once per benchmark
+        _copy(file, out / "BBox" / file.name)
     bench.object_layers.get(scan).write(out / "objects" / f"{scan}.json")  # what the part's features read
     rooms = bench.root / "rooms" / f"{scan}.json"
     if rooms.is_file():
         _copy(rooms, out / "rooms" / f"{scan}.json")
+
+
+def _train_summary(bench: Benchmark) -> dict:
+    """What a part gives the mix's train split: its folder, name, houses, items and episodes."""
+    items = bench.items("train")
+    return {
+        "root": str(bench.root.resolve()),
+        "name": bench.name,
+        "houses": len(bench.scans("train")),
+        "items": len(items),
+        "episodes": sum(len(it.paths) for it in items),
+    }
 
 
 def write_mix(primary: Benchmark, extras: Sequence[Benchmark], out: Path) -> dict:
@@ -94,34 +105,17 @@ def write_mix(primary: Benchmark, extras: Sequence[Benchmark], out: Path) -> dic
         if split != "train":
             _copy(file, out / "FAO" / file.name)
     train = list(read_json(primary.split_files["train"]))  # the primary's items as written
-    added = []
     for k, extra in enumerate(extras, start=1):
         items = [
             item_to_json(it) | {"instr_id": f"mix{k}-{it.instr_id}"} for it in read_fao(extra.split_files["train"])
         ]
         train += items
-        added.append(
-            {
-                "root": str(extra.root.resolve()),
-                "name": extra.name,
-                "houses": len(extra.scans("train")),
-                "items": len(items),
-                "episodes": sum(len(it["path"]) for it in items),
-            }
-        )
     write_json(out / "FAO" / "train.json", train)
-    primary_train = primary.items("train")
     return {
         "name": f"mix of {primary.name}",
         "data_root": str(real) if real is not None else None,
-        "primary": {
-            "root": str(primary.root.resolve()),
-            "name": primary.name,
-            "houses": len(primary.scans("train")),
-            "items": len(primary_train),
-            "episodes": sum(len(it.paths) for it in primary_train),
-        },
-        "extras": added,
+        "primary": _train_summary(primary),
+        "extras": [_train_summary(e) for e in extras],
         "vocabulary_scans": primary.vocabulary_scans(),
         "build_seconds": round(time.perf_counter() - start, 2),
     }

@@ -175,6 +175,10 @@ class ObjectStore:
         """Scans that have object files."""
         return sorted(self._listing())
 
+    def files(self, scan: str) -> list[Path]:
+        """A scan's object files (``<scan>_<viewpoint>.json``; none when it has no objects)."""
+        return list(self._listing().get(scan, []))
+
     def get(self, scan: str) -> ObjectIndex:
         """The scan's objects (an empty index when it has no files)."""
         index = self._cache.get(scan)
