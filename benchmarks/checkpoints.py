@@ -3,8 +3,9 @@
 A run trained with ``train.keep_every=N`` keeps ``checkpoints/iter_<k N>.pt`` along the way (else only
 ``best.pt`` and ``last.pt``: copies of ``last.pt`` taken while it trains serve too). Each checkpoint is scored with
 the official metrics on the same episodes (``--episodes`` spread over the split, as the trainer's final
-evaluation spreads them); intervals are the reports' bootstrap over objects, and every checkpoint is
-compared with the first (or ``--against`` an iteration) by a paired bootstrap (``separated``: its 95% interval excludes zero).
+evaluation spreads them); intervals are the reports' bootstrap over objects (``ci95``) and the one that draws the
+houses first (``ci95_houses``), and every checkpoint is compared with the first (or ``--against`` an iteration) by
+a paired bootstrap (``separated``: its 95% interval excludes zero; ``separated_houses`` the houses-first one's).
 
 A checkpoint may come from another run on the same benchmark (its own run folder, two levels up, gives the agent)
 and may carry evaluation-time overrides after ``@`` (``iter_1500.pt@agent.return_to_best_stop=false``); an agent
@@ -44,7 +45,7 @@ from soonav.config import apply_overrides
 from soonav.data.benchmark import Benchmark
 from soonav.datasets.episode import Episode
 from soonav.env import Observation, SoonEnv
-from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci
+from soonav.evaluation.intervals import bootstrap_ci, house_of, paired_difference_ci, paired_difference_ci_houses
 from soonav.evaluation.metrics import soon_score
 from soonav.experiments.report import EPISODE_FIELDS, object_key
 from soonav.io import write_json
@@ -234,8 +235,9 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
         row["picked_minus_cue"] = picked_against_cue(by_episode, chosen, items)
         row["values"] = values
         print(
-            f"{text}: iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])}  SPL "
-            f"{row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])}  SFPL {row['SFPL']['mean']:5.1f}  TL {row['TL']:6.1f} m  "
+            f"{text}: iteration {row['iteration']:6d}: SR {row['SR']['mean']:5.1f} {fmt(row['SR']['ci95'])} (houses "
+            f"{fmt(row['SR']['ci95_houses'])})  SPL {row['SPL']['mean']:5.1f} {fmt(row['SPL']['ci95'])} (houses "
+            f"{fmt(row['SPL']['ci95_houses'])})  SFPL {row['SFPL']['mean']:5.1f}  TL {row['TL']:6.1f} m  "
             f"({time.perf_counter() - start:.0f} s)\n    "
             + "  ".join(f"{m} {row[m]['mean']:5.1f} {fmt(row[m]['ci95'])} ({row[m]['episodes']})" for m in RECOGNITION)
             + "  picked minus cue {difference:+.1f} [{ci95[0]:+.1f}, {ci95[1]:+.1f}] ({episodes})".format(
@@ -280,18 +282,34 @@ def decision_limit(record: StopRecord, chosen: list[Episode], lengths: list[floa
 
 
 def summarise(values: dict[str, dict[tuple, list[float]]]) -> dict[str, dict]:
-    """Per metric, the mean over episodes and the 95% bootstrap interval over objects of ``values`` (per metric, per
-    object, its episodes' values)."""
+    """Per metric, the mean over episodes and the 95% bootstrap intervals of ``values`` (per metric, per object, its
+    episodes' values): over objects (``ci95``) and over houses, then their objects (``ci95_houses``)."""
     out = {}
     for metric, by_object in values.items():
         flat = [v for vs in by_object.values() for v in vs]
-        out[metric] = {"mean": sum(flat) / len(flat), "ci95": list(bootstrap_ci(by_object))}
+        out[metric] = {
+            "mean": sum(flat) / len(flat),
+            "ci95": list(bootstrap_ci(by_object)),
+            "ci95_houses": list(bootstrap_ci(by_object, group_of=house_of)),
+        }
     return out
 
 
 def fmt(ci: list[float]) -> str:
     """An interval as ``[lo, hi]`` with one decimal."""
     return f"[{ci[0]:.1f}, {ci[1]:.1f}]"
+
+
+def difference_text(d: dict) -> str:
+    """A paired difference (points) with its objects' interval and, when it has one, its houses-first one."""
+
+    def part(ci: list[float], separated: bool) -> str:
+        return f"[{ci[0]:+.1f}, {ci[1]:+.1f}] ({'separated' if separated else 'not separated'})"
+
+    text = f"{d['difference']:+.1f} {part(d['ci95'], d['separated'])}"
+    if "ci95_houses" in d:
+        text += f"; houses first {part(d['ci95_houses'], d['separated_houses'])}"
+    return text
 
 
 def main() -> None:
@@ -317,13 +335,10 @@ def main() -> None:
     diffs = []
     for row in (r for r in rows if r is not first):
         for metric in METRICS:
-            d = paired_difference_ci(row["values"][metric], first["values"][metric])
+            d = paired_difference_ci_houses(row["values"][metric], first["values"][metric])
             diffs.append({"iteration": row["iteration"], "against": first["iteration"], "metric": metric, **d})
             diffs[-1].update(checkpoint=row["checkpoint"], reference=first["checkpoint"])
-            print(
-                f"{metric} {row['checkpoint']} minus {first['checkpoint']}: {d['difference']:+.1f} "
-                f"[{d['ci95'][0]:+.1f}, {d['ci95'][1]:+.1f}] ({'separated' if d['separated'] else 'not separated'})"
-            )
+            print(f"{metric} {row['checkpoint']} minus {first['checkpoint']}: {difference_text(d)}")
     if args.out:
         summary = [{k: v for k, v in r.items() if k != "values"} for r in rows]
         write_json(args.out, {"run": str(args.run), "split": args.split, "checkpoints": summary, "differences": diffs})

@@ -2,7 +2,8 @@
 
 Every run folder holds ``predictions/<split>.json`` (its selected model's final evaluation); they are scored with the
 official metrics as the reports score them (``experiments.report.episode_values``) and compared with the first run
-by the reports' paired bootstrap over objects (``separated``: the 95% interval excludes zero). The runs must be on
+by the reports' paired bootstrap over objects (``separated``: the 95% interval excludes zero; beside it the one
+that draws the houses first, ``ci95_houses``, ``separated_houses``). The runs must be on
 the same benchmark (same episodes), e.g. one config with and without an option, or two agents of one recipe.
 ``--seeds N``: the runs come in groups of N (one config's seeds, in the same seed order in every group); each
 group is one row, its episodes pooled over its seeds per object, as the recipes' reports pool them, and each
@@ -17,9 +18,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from checkpoints import fmt, summarise
+from checkpoints import difference_text, fmt, summarise
 
-from soonav.evaluation.intervals import paired_difference_ci, paired_difference_ci_runs
+from soonav.evaluation.intervals import paired_difference_ci_houses, paired_difference_ci_runs
 from soonav.experiments.recipes import Variant
 from soonav.experiments.report import episode_values
 from soonav.experiments.runner import RunResult
@@ -59,7 +60,7 @@ def compare(run_dirs: list[Path], split: str, seeds: int = 1) -> tuple[list[dict
         if row["episodes"] != first["episodes"]:
             raise SystemExit(f"{row['run']}: {row['episodes']} episodes, the first run {first['episodes']}")
         for m in METRICS:
-            diff = paired_difference_ci(row["values"][m], first["values"][m])
+            diff = paired_difference_ci_houses(row["values"][m], first["values"][m])
             if seeds > 1:
                 both = paired_difference_ci_runs([r[m] for r in group], [r[m] for r in groups[0]], paired_runs=True)
                 diff.update(ci95_runs=both["ci95"], separated_runs=both["separated"])
@@ -85,10 +86,7 @@ def main() -> None:
         if "ci95_runs" in d:
             lo, hi = d["ci95_runs"]
             runs = f"; seeds and objects [{lo:+.1f}, {hi:+.1f}] ({'separated' if d['separated_runs'] else 'not separated'})"
-        print(
-            f"{d['metric']} {d['run']} minus {d['reference']}: {d['difference']:+.1f} "
-            f"[{d['ci95'][0]:+.1f}, {d['ci95'][1]:+.1f}] ({'separated' if d['separated'] else 'not separated'}){runs}"
-        )
+        print(f"{d['metric']} {d['run']} minus {d['reference']}: {difference_text(d)}{runs}")
     if args.out:
         write_json(
             args.out,

@@ -38,13 +38,17 @@ def test_tiny_demo_prints_table3_and_writes_the_report(cache, capsys):
             for metric in ("OSR", "SR", "SPL", "SFPL"):
                 cell_stat = row["splits"][split][metric]
                 v, (lo, hi) = cell_stat["mean"], cell_stat["ci95"]
-                assert 0.0 <= lo <= v <= hi <= 1.0 and {"mean", "std", "ci95"} <= set(cell_stat)
+                assert 0.0 <= lo <= v <= hi <= 1.0 and {"mean", "std", "ci95", "ci95_houses"} <= set(cell_stat)
+                assert cell_stat["ci95_houses"][0] <= cell_stat["ci95_houses"][1] and cell_stat["houses"] >= 1
     pairs = {(f["split"], f["better"], f["worse"], f["metric"]) for f in report["findings"]}
     assert ("test", "GBE", "AuxRN", "SR") in pairs and ("val_unseen_house", "GBE", "GBE w/o GE", "SPL") in pairs
     for f in report["findings"]:
         lo, hi = f["ci95"]
         assert lo <= f["difference"] <= hi and f["separated"] == (lo > 0 or hi < 0)
+        lo, hi = f["ci95_houses"]
+        assert lo <= hi and f["separated_houses"] == (lo > 0 or hi < 0)
     md = (out / "report.md").read_text()
+    assert "Houses first" in md and "houses and objects | separated |" in md
     assert "Published (SOON paper" in md and "different data" in md
     assert "## Where the agents stop" in md and "## The paper's findings" in md and "## 95% intervals" in md
     stopping = {r["label"]: r["splits"] for r in report["stopping"]}

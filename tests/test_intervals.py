@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci, paired_difference_ci_runs
 
@@ -64,3 +65,28 @@ def test_resampling_seeds_holds_the_runs_spread_that_objects_alone_miss() -> Non
     shifted = [{k: [min(1.0, v + 0.1) for v in vs] for k, vs in r.items()} for r in b]
     paired = paired_difference_ci_runs(shifted, b, paired_runs=True)
     assert paired["separated"] and width(paired) < width(paired_difference_ci_runs(shifted, b))
+
+
+def test_drawing_houses_first_holds_the_spread_between_houses() -> None:
+    """Two houses of many objects each, one solved everywhere and one nowhere: resampling objects alone gives a
+    narrow interval around 0.5, drawing the houses first can draw either house twice ([0, 1]); a gain in one house
+    only is separated over objects but not over houses. With one house the two bootstraps are the same."""
+    from soonav.evaluation.intervals import house_of, paired_difference_ci_houses  # noqa: PLC0415
+
+    values = {("easy", k): [1.0, 1.0] for k in range(60)} | {("hard", k): [0.0, 0.0] for k in range(60)}
+    lo, hi = bootstrap_ci(values)
+    assert 0.35 < lo < 0.5 < hi < 0.65
+    assert bootstrap_ci(values, group_of=house_of) == (0.0, 1.0)
+    rng = np.random.default_rng(3)
+    base = {("a", k): list((rng.random(3) < 0.3).astype(float)) for k in range(80)}
+    base |= {("b", k): list((rng.random(3) < 0.3).astype(float)) for k in range(80)}
+    gained = {k: [1.0] * len(vs) if k[0] == "a" else list(vs) for k, vs in base.items()}
+    d = paired_difference_ci_houses(gained, base)
+    assert d["separated"] and not d["separated_houses"] and d["ci95_houses"][0] <= 0.0
+    assert d["ci95_houses"][1] > d["ci95"][1]  # a resample that draws house a twice gains more than any object draw
+    one = {("a", k): vs for k, vs in base.items() if k[0] == "a"}
+    assert bootstrap_ci(one, group_of=house_of) == bootstrap_ci(one)
+    # a report's keys carry the data seed: houses of different generated benchmarks are different houses
+    assert house_of((0, "scan", "7")) == (0, "scan") != house_of((1, "scan", "7"))
+    with pytest.raises(ValueError, match="object key"):
+        house_of("7")

@@ -612,7 +612,9 @@ def test_compare_runs_scores_saved_predictions_as_the_run_did(bench_dir: Path, t
         and abs(rows[0]["SPL"]["mean"] - 100 * table["SPL"]) < 1e-9
     )
     assert {d["metric"] for d in diffs} == set(compare_runs.METRICS)
-    assert all(d["difference"] == 0.0 and not d["separated"] for d in diffs)
+    assert all(d["difference"] == 0.0 and not d["separated"] and not d["separated_houses"] for d in diffs)
+    lo, hi = rows[0]["SR"]["ci95_houses"]  # drawing the benchmark's houses first: at least the objects' spread
+    assert lo <= rows[0]["SR"]["ci95"][0] and rows[0]["SR"]["ci95"][1] <= hi
     pooled, pooled_diffs = compare_runs.compare([out, out, out, out], "val_unseen_house", seeds=2)  # 2 rows of 2
     assert len(pooled) == 2 and pooled[0]["episodes"] == 2 * table["count"]
     assert abs(pooled[0]["SR"]["mean"] - rows[0]["SR"]["mean"]) < 1e-9  # one run twice: its own mean

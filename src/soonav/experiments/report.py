@@ -11,7 +11,7 @@ from soonav.agents import learns
 from soonav.data import Benchmark
 from soonav.datasets.fao import fao_episodes
 from soonav.datasets.stats import dataset_stats, format_stats_table
-from soonav.evaluation.intervals import bootstrap_ci, paired_difference_ci, paired_difference_ci_runs
+from soonav.evaluation.intervals import bootstrap_ci, house_of, paired_difference_ci_houses, paired_difference_ci_runs
 from soonav.evaluation.metrics import soon_score
 from soonav.evaluation.stopping import stop_summary
 from soonav.evaluation.submission import read_submission, validate_grouped
@@ -206,12 +206,16 @@ def episode_values(
 
 
 def add_intervals(rows: list[dict], values: dict[str, dict[str, dict]], split: str) -> None:
-    """Give every cell of ``split`` its 95% bootstrap interval over objects (``ci95: [lo, hi]``)."""
+    """Give every cell of ``split`` its 95% bootstrap interval over objects (``ci95: [lo, hi]``) and the two-stage
+    one over houses, then their objects (``ci95_houses``; ``houses`` the count)."""
+    nan = [float("nan"), float("nan")]
     for row in rows:
         for metric, cell_stat in row["splits"].get(split, {}).items():
             by_object = values.get(row["label"], {}).get(metric)
-            cell_stat["ci95"] = list(bootstrap_ci(by_object)) if by_object else [float("nan"), float("nan")]
+            cell_stat["ci95"] = list(bootstrap_ci(by_object)) if by_object else nan
+            cell_stat["ci95_houses"] = list(bootstrap_ci(by_object, group_of=house_of)) if by_object else nan
             cell_stat["objects"] = len(by_object or {})
+            cell_stat["houses"] = len({house_of(k) for k in by_object or {}})
 
 
 def finding_rows(
@@ -221,14 +225,15 @@ def finding_rows(
     bootstrap interval over objects, and whether it excludes zero; with the rows' runs (``per_run``, from
     :func:`run_episode_values`) and several seeds on both rows, also the interval that resamples the seeds as well
     (``ci95_runs``, ``separated_runs``: :func:`~soonav.evaluation.intervals.paired_difference_ci_runs`, the runs
-    paired by seed when both rows have as many: a row of evaluation-only options scores the other row's models)."""
+    paired by seed when both rows have as many: a row of evaluation-only options scores the other row's models);
+    and the paired interval that draws houses first (``ci95_houses``, ``separated_houses``), seeds pooled."""
     out = []
     for better, worse in recipe.findings:
         if better not in values or worse not in values:
             continue
         for metric in ("SR", "SPL"):
             if metric in values[better]:
-                diff = paired_difference_ci(values[better][metric], values[worse][metric])
+                diff = paired_difference_ci_houses(values[better][metric], values[worse][metric])
                 runs_a, runs_b = (per_run or {}).get(better, []), (per_run or {}).get(worse, [])
                 if len(runs_a) > 1 and len(runs_b) > 1:  # aligned by (data seed, seed): paired when as many
                     both = paired_difference_ci_runs(
@@ -242,9 +247,11 @@ def finding_rows(
 def format_findings(findings: Sequence[dict]) -> str:
     """Markdown: each finding's difference (points), its interval and whether the interval excludes zero."""
     seeds = any("ci95_runs" in f for f in findings)
+    houses = any("ci95_houses" in f for f in findings)
     head = "| split | finding | metric | difference | 95% interval | separated |"
-    lines = [head + (" 95% interval, seeds and objects | separated |" if seeds else ""), "|---|---|---|---|---|---|"]
-    lines[1] += "---|---|" if seeds else ""
+    head += " 95% interval, seeds and objects | separated |" if seeds else ""
+    head += " 95% interval, houses and objects | separated |" if houses else ""
+    lines = [head, "|---|---|---|---|---|---|" + "---|---|" * (seeds + houses)]
     for f in findings:
         lo, hi = f["ci95"]
         line = (
@@ -257,12 +264,16 @@ def format_findings(findings: Sequence[dict]) -> str:
                 line += f" [{100 * lo:+.1f}, {100 * hi:+.1f}] | {'yes' if f['separated_runs'] else 'no'} |"
             else:
                 line += " - | - |"
+        if houses:
+            lo, hi = f.get("ci95_houses", [float("nan")] * 2)
+            line += f" [{100 * lo:+.1f}, {100 * hi:+.1f}] | {'yes' if f.get('separated_houses') else 'no'} |"
         lines.append(line)
     return "\n".join(lines)
 
 
-def format_interval_table(rows: Sequence[dict], recipe: Recipe, splits: Sequence[str]) -> str:
-    """Markdown: mean and 95% interval (bootstrap over objects, seeds pooled) per split and metric."""
+def format_interval_table(rows: Sequence[dict], recipe: Recipe, splits: Sequence[str], key: str = "ci95") -> str:
+    """Markdown: mean and 95% interval (``key``: ``ci95`` over objects, ``ci95_houses`` over houses and then their
+    objects; seeds pooled) per split and metric."""
     header = ["agent", *(f"{SPLIT_TITLES.get(s, s)} {m}" for s in splits for m in recipe.metrics)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
@@ -271,12 +282,17 @@ def format_interval_table(rows: Sequence[dict], recipe: Recipe, splits: Sequence
             for m in recipe.metrics:
                 c = row["splits"][s][m]
                 scale = 100.0 if m in PERCENT else 1.0
-                lo, hi = c.get("ci95", [float("nan")] * 2)
+                lo, hi = c.get(key, [float("nan")] * 2)
                 cells.append(
                     "-" if not math.isfinite(lo) else f"{scale * c['mean']:.1f} [{scale * lo:.1f}, {scale * hi:.1f}]"
                 )
         lines.append(f"| {row['label']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def split_houses(rows: Sequence[dict], split: str) -> int:
+    """The most houses any cell of ``split`` was scored on (:func:`add_intervals`' ``houses``)."""
+    return max((c.get("houses", 0) for r in rows for c in r["splits"].get(split, {}).values()), default=0)
 
 
 def stopping_rows(results: Sequence[RunResult], bench: Benchmark, splits: Sequence[str]) -> list[dict]:
@@ -463,13 +479,21 @@ def write_report(
         "",
         format_interval_table(rows, recipe, splits),
         "",
+        "Houses first (a two-stage bootstrap: a split's houses drawn with replacement, then each drawn house's "
+        "objects): what another draw of houses would give, wider where the houses differ and a split holds few "
+        f"({', '.join(f'{SPLIT_TITLES.get(s, s)}: {split_houses(rows, s)}' for s in splits)} houses).",
+        "",
+        format_interval_table(rows, recipe, splits, key="ci95_houses"),
+        "",
         "## The paper's findings",
         "",
         "Each difference is row a minus row b in points, with a paired bootstrap over the objects both "
         "rows were scored on; *separated* means its 95% interval excludes zero. With several seeds a row, the "
-        "last two columns resample each row's seeds as well as the objects, so they hold the training's "
+        "seeds-and-objects columns resample each row's seeds as well as the objects, so they hold the training's "
         "seed-to-seed noise too (runs that differ in one training label in hundreds end several SR points apart): "
-        "a finding is a result where that interval excludes zero, and one that is not separated is not a result.",
+        "a finding is a result where that interval excludes zero, and one that is not separated is not a result. "
+        "The houses' columns draw the houses first (seeds pooled): a finding whose interval excludes zero there "
+        "holds across houses, not only across these houses' objects.",
         "",
         format_findings(findings) if findings else "(this recipe draws no pairwise finding)",
         "",
