@@ -226,6 +226,7 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
                 values[metric].setdefault(object_key(item), []).append(100.0 * float(getattr(s, field)))
         row = {"checkpoint": str(text), "iteration": step, "episodes": len(trajectories)}
         row.update(summarise(values))
+        row["by_house"] = by_house(values)
         row["TL"] = sum(lengths) / len(lengths)
         row["limit"] = decision_limit(record, chosen, lengths, env.config.max_steps)
         for metric, by_object in recognition.items():
@@ -246,7 +247,9 @@ def score(run: Run, checkpoints: list, split: str, episodes: int) -> list[dict]:
             + "\n    "
             + "at the decision limit {share:.0f}% (TL {tl_limit:.1f} m), by their own STOP TL {tl_own:.1f} m".format(
                 **row["limit"]
-            ),
+            )
+            + "\n    by house (SR / SPL, episodes): "
+            + "  ".join(f"{h} {c['SR']:.1f} / {c['SPL']:.1f} ({c['episodes']})" for h, c in row["by_house"].items()),
             flush=True,
         )
         out.append(row)
@@ -292,6 +295,19 @@ def summarise(values: dict[str, dict[tuple, list[float]]]) -> dict[str, dict]:
             "ci95": list(bootstrap_ci(by_object)),
             "ci95_houses": list(bootstrap_ci(by_object, group_of=house_of)),
         }
+    return out
+
+
+def by_house(values: dict[str, dict[tuple, list[float]]]) -> dict[str, dict[str, float]]:
+    """Per house (the object keys' scan), its episodes' count and per metric their mean: the spread that the
+    houses-first interval holds, house by house."""
+    out: dict[str, dict[str, float]] = {}
+    for metric, by_object in values.items():
+        pooled: dict[str, list[float]] = {}
+        for key, vs in by_object.items():
+            pooled.setdefault("/".join(map(str, house_of(key))), []).extend(vs)
+        for house, vs in sorted(pooled.items()):
+            out.setdefault(house, {"episodes": len(vs)})[metric] = sum(vs) / len(vs)
     return out
 
 

@@ -501,6 +501,11 @@ def test_checkpoint_scores_equal_the_runs_own_and_compare_paired(bench_dir: Path
     assert abs(rows[0]["SPL"]["mean"] - 100 * table["SPL"]) < 1e-9
     assert abs(rows[0]["TL"] - table["TL"]) < 1e-9
     assert rows[0]["SR"]["ci95"][0] <= rows[0]["SR"]["mean"] <= rows[0]["SR"]["ci95"][1]
+    houses = rows[0]["by_house"]  # house by house: the episodes split among the split's houses, weighted back
+    assert set(houses) == {it.scan for it in Run.open(out).benchmark().splits["val_unseen_house"]}
+    assert sum(h["episodes"] for h in houses.values()) == rows[0]["episodes"]
+    weighted = sum(h["SR"] * h["episodes"] for h in houses.values()) / rows[0]["episodes"]
+    assert abs(weighted - rows[0]["SR"]["mean"]) < 1e-9
     same = paired_difference_ci(rows[0]["values"]["SR"], rows[0]["values"]["SR"])
     assert same["difference"] == 0.0 and not same["separated"]
     # evaluation-time overrides after "@": GBE's default end is off, so "=false" scores the same; "=true" changes
