@@ -86,7 +86,7 @@ def test_drawing_houses_first_holds_the_spread_between_houses() -> None:
     assert d["ci95_houses"][1] > d["ci95"][1]  # a resample that draws house a twice gains more than any object draw
     runs = paired_difference_ci_runs([gained], [base], group_of=house_of)  # one run a side: the same draws
     assert runs["ci95"] == d["ci95_houses"] and not runs["separated"]
-    one = {("a", k): vs for k, vs in base.items() if k[0] == "a"}
+    one = {k: vs for k, vs in base.items() if k[0] == "a"}  # house a alone
     assert bootstrap_ci(one, group_of=house_of) == bootstrap_ci(one)
     # a report's keys carry the data seed: houses of different generated benchmarks are different houses
     assert house_of((0, "scan", "7")) == (0, "scan") != house_of((1, "scan", "7"))
